@@ -9,7 +9,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax.typing import ArrayLike
 
-__all__ = ["safe_sqrt", "tiny_of"]
+__all__ = ["cosine_floor", "safe_sqrt", "tiny_of"]
 
 
 def tiny_of(x: ArrayLike) -> float:
@@ -21,6 +21,17 @@ def tiny_of(x: ArrayLike) -> float:
     if not jnp.issubdtype(dtype, jnp.floating):
         dtype = jnp.result_type(float)
     return float(jnp.finfo(dtype).tiny)
+
+
+def cosine_floor(x: ArrayLike) -> float:
+    """The smallest cosine the Cook-Torrance terms divide by, for ``x``'s floating dtype.
+
+    ``8 tiny^(1/4)``: 2.6e-9 in float32, 1e-76 in float64. Products of two floored cosines, and
+    the squares of those products that reverse-mode differentiation of a quotient forms, stay
+    finite and normal; valid cosines below the floor (only in float32, below 2.6e-9) change the
+    BRDF by a relative 1e-9 at most, since the lobe has a finite limit at grazing incidence.
+    """
+    return 8.0 * tiny_of(x) ** 0.25
 
 
 def safe_sqrt(x: ArrayLike) -> jnp.ndarray:

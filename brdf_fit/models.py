@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
+from ._numerics import cosine_floor
 from .fresnel import fresnel_exact, fresnel_schlick, r0_from_ior
 from .microfacet import beckmann_ndf_tan2
 
@@ -159,51 +160,64 @@ class CookTorrance(eqx.Module):
         Split out so that fitting can solve the linear part (Kd, Ks) in closed form.
         """
         t = half_vector_terms(wi, wo)
-        d = beckmann_ndf_tan2(t["tan2_h"], t["cos2_h"], self.m)
-        lobe = d * geometry_factor(t, self.geometry)
-        f = self.fresnel_term(t["o_dot_h"])
         valid = t["valid"]
+        d = beckmann_ndf_tan2(t["tan2_h"], t["cos2_h"], self.m)
+        lobe = jnp.where(valid, d * _geometry_numerator(t, self.geometry), 0.0) / _four_cos_cos(t)
+        f = self.fresnel_term(t["o_dot_h"])
         return jnp.where(valid, f, jnp.zeros_like(f)), lobe, valid
 
     def __call__(self, wi: ArrayLike, wo: ArrayLike) -> jax.Array:
         """The BRDF in 1/sr, shape ``(..., C)``; see :func:`evaluate`."""
-        f, lobe, valid = self.specular_lobe(wi, wo)
-        diffuse_weight = jnp.where(valid, 1.0 - f if self.coated else 1.0, 0.0)
-        return diffuse_weight[..., None] * (self.kd / jnp.pi) + (f * lobe)[..., None] * self.ks
+        t = half_vector_terms(wi, wo)
+        valid = t["valid"]
+        f = self.fresnel_term(t["o_dot_h"])
+        fdg = f * beckmann_ndf_tan2(t["tan2_h"], t["cos2_h"], self.m) * _geometry_numerator(t, self.geometry)
+        kd_pi = self.kd / jnp.pi
+        if self.coated:
+            spec = jnp.where(valid, fdg, 0.0) / _four_cos_cos(t)
+            diffuse = jnp.where(valid, 1.0 - f, 0.0)
+            return diffuse[..., None] * kd_pi + spec[..., None] * self.ks
+        # Plain form. The validity travels in the sign of the specular factor (-1 / (4 cos cos) < 0
+        # on invalid lanes, >= 0 on valid ones): the per-channel broadcast then reads one per-pair
+        # array, and XLA runs the whole BRDF as two loops, one per pair and one per channel, instead
+        # of re-reading wi and wo for the mask (scripts/bench_eval.py).
+        spec = (jnp.where(valid, fdg, -1.0) / _four_cos_cos(t))[..., None]
+        return jnp.where(spec < 0.0, 0.0, kd_pi + spec * self.ks)
 
 
 def half_vector_terms(wi: ArrayLike, wo: ArrayLike) -> dict[str, jax.Array]:
     """Cosines of the Cook-Torrance geometry, made safe where the pair is below the horizon.
 
     Returns a dict with ``valid`` (both ``n.wi > 0`` and ``n.wo > 0``), ``cos_i``, ``cos_o``,
-    ``cos_h`` (``n.h``), ``cos2_h``, ``tan2_h`` and ``o_dot_h`` (``wo.h = wi.h``). On invalid lanes
-    every cosine is replaced by 1 (double-where), so later divisions and their gradients stay
-    finite; callers mask the result with ``valid``.
+    ``cos_h`` (``n.h``), ``cos2_h``, ``tan2_h`` and ``o_dot_h`` (``wo.h = wi.h``). Every cosine a
+    later term divides by is floored at :func:`~brdf_fit._numerics.cosine_floor` (2.6e-9 in
+    float32), so divisions and their gradients stay finite on every lane; callers mask the result
+    with ``valid``. Above the horizon the floor changes only cosines smaller than itself.
     """
     wi = jnp.asarray(wi)
     wo = jnp.asarray(wo)
-    # Written component by component, with one double-where (on the two cosines) and everything
-    # else derived from them: XLA then fuses the whole BRDF into one elementwise loop. A reduction
-    # over the size-3 axis, or several masked intermediates, split it into passes over memory that
-    # each re-read wi and wo (4x slower on CPU; scripts/bench_eval.py).
+    # Written component by component, with floors (maximum) rather than masks (where): XLA's CPU
+    # fusion then keeps all per-pair terms in one elementwise loop. A reduction over the size-3
+    # axis, or selects whose mask feeds many terms, split it into passes that each re-read wi and
+    # wo (4x slower; scripts/bench_eval.py).
     ix, iy, ci = wi[..., 0], wi[..., 1], wi[..., 2]
     ox, oy, co = wo[..., 0], wo[..., 1], wo[..., 2]
     valid = (ci > 0) & (co > 0)
-    one = jnp.ones_like(ci)
-    # Below the horizon both cosines become 1, which keeps every later division finite.
-    cos_i = jnp.where(valid, ci, one)
-    cos_o = jnp.where(valid, co, one)
-    # Unnormalised half vector wi + wo; hz >= cos_i + cos_o > 0 on every lane.
+    floor = cosine_floor(ci)
+    cos_i = jnp.maximum(ci, floor)
+    cos_o = jnp.maximum(co, floor)
+    # Unnormalised half vector wi + wo: hz = ci + co above the horizon, floored below it.
     hx, hy = ix + ox, iy + oy
-    hz = cos_i + cos_o
+    hz = jnp.maximum(ci + co, 2.0 * floor)
+    hz2 = hz * hz
     hxy2 = hx * hx + hy * hy
-    len2 = hxy2 + hz * hz
+    len2 = hxy2 + hz2
     # tan^2 from the components, not from 1 - cos^2: exact near the normal in float32.
-    tan2_h = hxy2 / (hz * hz)
-    cos2_h = hz * hz / len2
+    tan2_h = hxy2 / hz2
+    cos2_h = hz2 / len2
     inv_len = jax.lax.rsqrt(len2)
-    # wo . (wi + wo) = 1 + wi . wo > 0 above the horizon; >= 1 on the substituted lanes.
-    o_dot_h = (ox * hx + oy * hy + cos_o * hz) * inv_len
+    # wo . (wi + wo) = 1 + wi . wo >= 0 above the horizon (0 only for wi = -wo, both grazing).
+    o_dot_h = jnp.maximum((ox * hx + oy * hy + co * hz) * inv_len, floor)
     return {
         "valid": valid,
         "cos_i": cos_i,
@@ -215,19 +229,27 @@ def half_vector_terms(wi: ArrayLike, wo: ArrayLike) -> dict[str, jax.Array]:
     }
 
 
+def _geometry_numerator(t: dict[str, jax.Array], geometry: str) -> jax.Array:
+    """G itself (the seed's V-cavity term, or 1), finite on every lane of :func:`half_vector_terms`."""
+    if geometry == "cook-torrance":
+        return jnp.minimum(1.0, 2.0 * t["cos_h"] * jnp.minimum(t["cos_i"], t["cos_o"]) / t["o_dot_h"])
+    if geometry == "none":
+        return jnp.ones_like(t["cos_h"])
+    raise ValueError(f"geometry must be one of {GEOMETRY_FORMS}, got {geometry!r}")
+
+
+def _four_cos_cos(t: dict[str, jax.Array]) -> jax.Array:
+    """``4 (n.wi)(n.wo)``, the microfacet denominator; at least ``4 floor^2 > 0`` on every lane."""
+    return 4.0 * t["cos_i"] * t["cos_o"]
+
+
 def geometry_factor(t: dict[str, jax.Array], geometry: str = "cook-torrance") -> jax.Array:
     """``G / (4 (n.wi)(n.wo))`` from :func:`half_vector_terms`, 0 where the pair is invalid.
 
     ``geometry="cook-torrance"`` is the seed's V-cavity ``G = min(1, 2 (n.h) min(n.wi, n.wo) / (wo.h))``;
     ``"none"`` is G = 1. Parameter-free, so fitting computes it once per table.
     """
-    if geometry == "cook-torrance":
-        g = jnp.minimum(1.0, 2.0 * t["cos_h"] * jnp.minimum(t["cos_i"], t["cos_o"]) / t["o_dot_h"])
-    elif geometry == "none":
-        g = jnp.ones_like(t["cos_h"])
-    else:
-        raise ValueError(f"geometry must be one of {GEOMETRY_FORMS}, got {geometry!r}")
-    return jnp.where(t["valid"], g / (4.0 * t["cos_i"] * t["cos_o"]), 0.0)
+    return jnp.where(t["valid"], _geometry_numerator(t, geometry), 0.0) / _four_cos_cos(t)
 
 
 def fresnel_term(fresnel: str, cos_theta: ArrayLike, n: ArrayLike) -> jax.Array:

@@ -3,7 +3,10 @@
 All three run in one process, interleaved, on the same 4 million direction pairs; each timing is
 the median of several runs after a warm-up (and, for JAX, after compilation). The memory copy
 moves the bytes the evaluation must read (wi and wo) from one preallocated array to another with
-``np.copyto``: the speed of light for a function that streams its inputs once.
+``np.copyto``: the speed of light for a function that streams its inputs once. A second column
+times ``src.copy()``, which allocates its result as every JAX call must: a fresh buffer above
+glibc's mmap threshold (32 MB) is new pages from the kernel each call, and those page faults cost
+as much as the copy itself.
 
     python scripts/bench_eval.py [--n 4000000] [--repeats 7] [--json bench_eval.json]
 """
@@ -61,14 +64,18 @@ def directions(n, dtype, seed=0):
     return hemi(), hemi()
 
 
-def median_time(fn, repeats):
-    fn()  # warm-up
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def interleaved_medians(fns: dict, repeats: int) -> dict:
+    """Median wall time of each callable, timed in turn within each round (after one warm-up
+    round), so that load from other jobs on a shared machine hits all of them alike."""
+    for fn in fns.values():
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), times
+    times = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def bench_dtype(dtype, n: int, repeats: int) -> dict:
@@ -84,12 +91,17 @@ def bench_dtype(dtype, n: int, repeats: int) -> dict:
     compile_s = time.perf_counter() - t0
     src = np.concatenate([wi, wo], axis=1)
     dst = np.empty_like(src)
-    t_jax, _ = median_time(lambda: f(p, jwi, jwo).block_until_ready(), repeats)
-    t_copy, _ = median_time(lambda: np.copyto(dst, src), repeats)
-    t_np, _ = median_time(
-        lambda: numpy_cook_torrance(wi, wo, dtype(0.2), kd.astype(dtype), ks.astype(dtype), dtype(1.5)),
-        max(3, repeats // 2),
+    med = interleaved_medians(
+        {
+            "jax": lambda: f(p, jwi, jwo).block_until_ready(),
+            "copy": lambda: np.copyto(dst, src),
+            "alloc": lambda: src.copy(),
+        },
+        repeats,
     )
+    t_jax, t_copy, t_alloc = med["jax"], med["copy"], med["alloc"]
+    args = (wi, wo, dtype(0.2), kd.astype(dtype), ks.astype(dtype), dtype(1.5))
+    t_np = interleaved_medians({"numpy": lambda: numpy_cook_torrance(*args)}, max(3, repeats // 2))["numpy"]
     # Same answers (the NumPy path is an independent implementation of the same formula).
     err = float(
         np.max(
@@ -108,10 +120,12 @@ def bench_dtype(dtype, n: int, repeats: int) -> dict:
         jax_s=t_jax,
         numpy_s=t_np,
         copy_s=t_copy,
+        alloc_copy_s=t_alloc,
         jax_samples_per_s=n / t_jax,
         numpy_samples_per_s=n / t_np,
         copy_samples_per_s=n / t_copy,
         jax_over_copy=(n / t_jax) / (n / t_copy),
+        jax_over_alloc_copy=t_alloc / t_jax,
         jax_over_numpy=t_np / t_jax,
         max_rel_diff_vs_numpy=err,
     )
@@ -130,13 +144,13 @@ def main() -> None:
     print(f"evaluate() throughput, {n:,} direction pairs, 3 channels; medians of {args.repeats} runs")
     print(
         f"{'dtype':8} {'jax Msamp/s':>12} {'numpy Msamp/s':>14} {'copy Msamp/s':>13} "
-        f"{'jax/copy':>9} {'jax/numpy':>10} {'compile s':>10}"
+        f"{'jax/copy':>9} {'jax/alloc-copy':>15} {'jax/numpy':>10} {'compile s':>10}"
     )
     for r in rows:
         print(
             f"{r['dtype']:8} {r['jax_samples_per_s'] / 1e6:12.1f} {r['numpy_samples_per_s'] / 1e6:14.1f} "
-            f"{r['copy_samples_per_s'] / 1e6:13.1f} {r['jax_over_copy']:9.2f} {r['jax_over_numpy']:10.1f} "
-            f"{r['compile_s']:10.2f}"
+            f"{r['copy_samples_per_s'] / 1e6:13.1f} {r['jax_over_copy']:9.2f} "
+            f"{r['jax_over_alloc_copy']:15.2f} {r['jax_over_numpy']:10.1f} {r['compile_s']:10.2f}"
         )
     meta = dict(
         jax=jax.__version__,

@@ -181,6 +181,26 @@ def test_extreme_cosine_1e_7():
     np.testing.assert_allclose(v, cook_torrance_seed(wi, wo, 0.3, 0.3, 0.5, 1.5), rtol=1e-8)
 
 
+def test_cosine_floor_float32_below_floor_and_below_horizon():
+    # half_vector_terms floors every cosine it divides by at cosine_floor (2.6e-9 in float32):
+    # a valid cosine below the floor (1e-12) keeps the float64 value of the seed's formula, and
+    # value and gradients (parameters and directions) stay finite just above, at and below the
+    # horizon in float32, where the floored products 4 cos cos reach 1e-17.
+    from brdf_fit._numerics import cosine_floor
+
+    assert cosine_floor(np.float32(1)) == pytest.approx(2.634e-9, rel=1e-3)
+    p64 = bf.CookTorrance(m=0.3, kd=0.3, ks=0.5, n=1.5)
+    p32 = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32) if eqx.is_array(x) else x, p64)
+    wo = np.stack([sph(10, 180), sph(60, 180), sph(45, 90)])
+    for c in [1e-12, 0.0, -1e-12, -1e-3]:
+        wi = np.broadcast_to(np.array([np.sqrt(1 - c * c), 0.0, c]), wo.shape)
+        v = _assert_finite(p32, wi.astype(np.float32), wo.astype(np.float32))
+        want = cook_torrance_seed(wi, wo, 0.3, 0.3, 0.5, 1.5) if c > 0 else np.zeros((3, 1))
+        np.testing.assert_allclose(v, want, rtol=2e-6, atol=0)
+        gw = jax.grad(lambda a: jnp.sum(EVAL(p32, a, wo.astype(np.float32))))(wi.astype(np.float32))
+        assert np.all(np.isfinite(np.asarray(gw))), (c, gw)
+
+
 def test_extreme_grazing_89_99_degrees():
     wi = sph(89.99, 0)
     wo = np.stack([sph(89.99, 180), sph(89.99, 0), sph(30, 180)])

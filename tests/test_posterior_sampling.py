@@ -21,7 +21,9 @@ from brdf_fit.posterior import Priors, Uniform, compare_laplace, laplace_at_mode
 
 @pytest.fixture(scope="module")
 def identified():
-    return posterior(well_identified(), nwalkers=24, nsteps=2000, seed=0)
+    # 4000 steps: the correlations are compared to 0.1, and at 2000 steps (ESS ~ 1000) their Monte
+    # Carlo error alone reached 0.1 for some seeds (0.106 for seed 0; 0.03-0.05 at 4000 steps).
+    return posterior(well_identified(), nwalkers=24, nsteps=4000, seed=0)
 
 
 @pytest.fixture(scope="module")
