@@ -35,8 +35,10 @@ from .problem import ModelSpec, ProblemData
 
 __all__ = ["DEFAULT_M_GRID", "DEFAULT_N_GRID", "grid_scan", "nnls2", "select_starts", "select_starts_jax"]
 
-#: Beckmann m of the grid: 24 log-spaced values over 0.005 .. 1.
-DEFAULT_M_GRID = tuple(float(x) for x in np.geomspace(0.005, 1.0, 24))
+#: Beckmann m of the grid: 34 log-spaced values over 5e-4 .. 1 (10 per decade). Down to 5e-4 so
+#: that a mirror-like lobe (m = 1e-3) has a grid point within a factor 1.3: from 0.005 (the
+#: earlier lower end) LM ran to max_steps with n -> 2e8 (tests/test_stability.py, mirror_m_1e-3).
+DEFAULT_M_GRID = tuple(float(x) for x in np.geomspace(5e-4, 1.0, 34))
 #: Relative index n of the grid (dielectrics from water to high-index coatings, and beyond).
 DEFAULT_N_GRID = (1.15, 1.3, 1.5, 1.8, 2.3, 3.2, 5.0, 10.0)
 

@@ -42,11 +42,15 @@ def test_batch_equals_one_fit_per_table(batch):
     for i, table in enumerate(tables):
         single = fit(table)
         assert res.status[i] == single.status
-        np.testing.assert_allclose(res.theta[i], single.theta, rtol=1e-6)
+        # where a parameter is not identified (the all-diffuse table: n on a flat valley) the two
+        # solves may stop at slightly different points of it
+        identified = not any(c.endswith("_not_identified") for c in single.warning_codes)
+        np.testing.assert_allclose(res.theta[i], single.theta, rtol=1e-6 if identified else 1e-4)
         if not single.ok:
             continue
         # normal equations + eigh (batch) against an SVD (single fit): two routes to one covariance
-        np.testing.assert_allclose(res.stderr_vector[i], single.stderr_vector, rtol=1e-5)
+        rtol = 1e-5 if identified else 1e-3
+        np.testing.assert_allclose(res.stderr_vector[i], single.stderr_vector, rtol=rtol)
         assert res.metrics["log_rms"][i] == pytest.approx(single.metrics["log_rms"], rel=1e-6)
         assert [w.code for w in res.warnings[i]] == list(single.warning_codes)
         np.testing.assert_allclose(np.ravel(res.params(i).ks), np.ravel(single.params.ks), rtol=1e-6)

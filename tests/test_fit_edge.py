@@ -74,11 +74,17 @@ def test_an_all_diffuse_table_flags_m_and_n_as_not_identified(cornell, noise):
         assert r.stderr["m"] == np.inf and d["stderr"]["m"] is None
 
 
-def test_a_mirror_like_table_on_a_coarse_grid_is_not_reported_as_converged(cornell):
+def test_a_mirror_like_table_on_a_coarse_grid_is_flagged_m_unresolved(cornell):
+    # A lobe of m = 0.002 falls between the Cornell samples. Since the init grid reaches m = 5e-4
+    # the fit converges (to m = 0.00204 here); before, it ended at max_steps. Either way it must
+    # not look like a clean fit: m_unresolved, and a standard error of m larger than m itself.
     truth = bf.CookTorrance(m=0.002, kd=[0.3], ks=[0.5], n=1.5)
     r = fit(synthetic.measure(truth, *cornell, ["Y"], noise={"lognormal": 0.02}, seed=2))
-    assert r.status in ("max_steps", "ill_conditioned") and not r.ok
     assert "m_unresolved" in r.warning_codes
+    if r.ok:
+        assert r.stderr["m"] > float(r.params.m), r.stderr
+    else:
+        assert r.status in ("max_steps", "ill_conditioned")
 
 
 def test_a_clean_glossy_table_has_no_warnings(glossy):

@@ -32,9 +32,7 @@ EXPECTED = {
 }
 
 #: Known failures, reported to the lead; strict, so that a fix makes these tests fail until removed.
-KNOWN = {
-    "mirror_m_1e-3": "init.DEFAULT_M_GRID starts at m = 0.005: from there LM runs to max_steps with n -> 2e8",
-}
+KNOWN: dict[str, str] = {}
 
 
 @functools.cache

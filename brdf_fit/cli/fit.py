@@ -97,6 +97,12 @@ def add_fit_arguments(p: argparse.ArgumentParser) -> None:
         "--solver", choices=SOLVERS, default="lm", help="default lm (optimistix Levenberg-Marquardt)"
     )
     p.add_argument("--n-starts", type=positive_int, default=3, help="starts from the init grid (default 3)")
+    p.add_argument(
+        "--max-steps",
+        type=positive_int,
+        default=512,
+        help="solver steps per start before the fit counts as not converged (default 512)",
+    )
     p.add_argument("--covariance", choices=["robust", "gauss-newton"], default="robust")
 
 
@@ -229,6 +235,7 @@ def run(args: argparse.Namespace) -> int:
             coated=args.coated,
             fixed=fixed,
             n_starts=args.n_starts,
+            max_steps=args.max_steps,
             covariance=args.covariance,
             progress=not args.quiet,
         )
