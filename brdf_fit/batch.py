@@ -236,8 +236,8 @@ def fit_batch(
     chunk = -(-chunk // n_dev) * n_dev  # a multiple of the device count
     n_chunks = -(-b // chunk)
     mesh = Mesh(np.asarray(devices), ("batch",))
-    run = _compiled_chunk(c, solver, rtol, atol, covariance, k_starts, max_steps, mesh)
-    shared = [spec.variant, *(jnp.asarray(x, dtype) for x in (wi, wo))]
+    run = _compiled_chunk(spec, solver, rtol, atol, covariance, k_starts, max_steps, mesh)
+    shared = [jnp.asarray(x, dtype) for x in (wi, wo)]
     shared_after = [jnp.asarray(~held_user), jnp.asarray(fixed_vals, dtype), jnp.asarray(mg), jnp.asarray(ng)]
     batch_sharding = NamedSharding(mesh, P("batch"))
     bar = progress_bar(progress, total=b, desc="fit_batch", unit="table")
@@ -261,7 +261,7 @@ def fit_batch(
 
 @functools.lru_cache(maxsize=16)
 def _compiled_chunk(
-    n_channels: int,
+    spec: ModelSpec,
     solver_name: str,
     rtol: float,
     atol: float,
@@ -273,9 +273,7 @@ def _compiled_chunk(
     """The jitted, sharded pipeline for one configuration (cached: compiled once per shape)."""
     solver = make_optx_solver(solver_name, rtol, atol)
 
-    def per_shard(variant, wi, wo, y, w, free_user, fixed_vals, mg, ng):
-        # the model variant and loss are data (one compilation for all of them)
-        spec = eqx.tree_at(lambda s: s.variant, ModelSpec(n_channels), variant)
+    def per_shard(wi, wo, y, w, free_user, fixed_vals, mg, ng):
         return _pipeline(spec, solver, kind, k_starts, max_steps, wi, wo, y, w, free_user, fixed_vals, mg, ng)
 
     # GSPMD partitions the vmap-ed program along the batch axis of y and w; the directions and the
@@ -284,7 +282,7 @@ def _compiled_chunk(
     rep, batch = NamedSharding(mesh, P()), NamedSharding(mesh, P("batch"))
     return jax.jit(
         per_shard,
-        in_shardings=(rep, rep, rep, batch, batch, rep, rep, rep, rep),
+        in_shardings=(rep, rep, batch, batch, rep, rep, rep, rep),
         out_shardings=batch,
     )
 

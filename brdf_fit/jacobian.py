@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
-from .losses import loss_residuals_switch
+from .losses import loss_residuals
 from .microfacet import beckmann_ndf_tan2
 from .problem import ModelSpec, ProblemData, residuals_theta, theta_of
 
@@ -46,12 +46,12 @@ def residuals_and_jacobian(spec: ModelSpec, u: jax.Array, data: ProblemData) -> 
     d = beckmann_ndf_tan2(geom.tan2_h, geom.cos2_h, m)
     dd_dm = d * (2.0 * geom.tan2_h / (m * m * m) - 2.0 / m)
     a = geom.valid * spec.diffuse_weight(f_term) / jnp.pi
-    da_dn = jnp.where(spec.variant[1] == 1, -geom.valid * df_dn / jnp.pi, jnp.zeros_like(df_dn))
+    da_dn = -geom.valid * df_dn / jnp.pi if spec.coated else jnp.zeros_like(df_dn)
     b = f_term * d * geom.g_factor
     f = a[:, None] * kd + b[:, None] * ks
 
     def loss(fv):
-        return loss_residuals_switch(spec.variant[2], fv, data.y, geom.cos_i, data.sqrt_w)
+        return loss_residuals(spec.loss, fv, data.y, geom.cos_i, data.sqrt_w)
 
     r, dr_df = jax.jvp(loss, (f,), (jnp.ones_like(f),))  # the losses are elementwise in f
     df_dm = (f_term * dd_dm * geom.g_factor)[:, None] * ks

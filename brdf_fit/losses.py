@@ -58,10 +58,8 @@ __all__ = [
     "cosine_l2_residuals",
     "l2_residuals",
     "linear_weights",
-    "linear_weights_switch",
     "log_residuals",
     "loss_residuals",
-    "loss_residuals_switch",
     "relative_residuals",
 ]
 
@@ -159,26 +157,6 @@ def loss_residuals(
     if sqrt_weights is not None:
         r = r * jnp.asarray(sqrt_weights, dtype=r.dtype)
     return r
-
-
-def loss_residuals_switch(
-    index: ArrayLike, f: jax.Array, y: jax.Array, cos_i: jax.Array, sqrt_weights: jax.Array | None = None
-) -> jax.Array:
-    """:func:`loss_residuals` with the loss given by its index in :data:`LOSSES`, possibly traced.
-
-    ``lax.switch`` compiles every loss but runs only the chosen one, so one compiled fit serves all.
-    """
-    branches = [lambda a, b, c, name=name: _RESIDUALS[name](a, b, c) for name in LOSSES]
-    r = jax.lax.switch(index, branches, f, jnp.asarray(y, dtype=f.dtype), jnp.asarray(cos_i, dtype=f.dtype))
-    if sqrt_weights is not None:
-        r = r * jnp.asarray(sqrt_weights, dtype=r.dtype)
-    return r
-
-
-def linear_weights_switch(index: ArrayLike, y: jax.Array, cos_i: jax.Array) -> jax.Array:
-    """:func:`linear_weights` with the loss given by its (possibly traced) index in :data:`LOSSES`."""
-    branches = [lambda a, c, name=name: linear_weights(name, a, c) for name in LOSSES]
-    return jax.lax.switch(index, branches, y, jnp.asarray(cos_i, dtype=y.dtype))
 
 
 def linear_weights(loss: str, y: ArrayLike, cos_i: ArrayLike) -> jax.Array:

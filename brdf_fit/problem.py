@@ -5,8 +5,9 @@ Everything that depends only on the directions (the half-vector cosines, the V-c
 solver loop only the Beckmann exponential, the Fresnel term and the linear part remain. The model
 values equal :func:`brdf_fit.evaluate` (``tests/test_fit_problem.py`` checks them against it).
 
-The Fresnel form, coated flag and loss are data of :class:`ModelSpec` (``variant``), chosen by
-``lax.switch`` inside the program, so that one compilation serves them all.
+The Fresnel form, coated flag and loss are static fields of :class:`ModelSpec`: each variant
+compiles its own program (cached by jit in the process, and on disk by the CLI's persistent
+cache), in which XLA fuses the model, the loss and the Jacobian across the chosen branch.
 
 The residual function the solvers call, with its explicit Jacobian, is in :mod:`brdf_fit.jacobian`.
 
@@ -21,13 +22,11 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.typing import ArrayLike
 
-from .fresnel import fresnel_exact, fresnel_schlick, r0_from_ior
-from .losses import LOSSES, check_loss, loss_residuals_switch
+from .losses import LOSSES, check_loss, loss_residuals
 from .microfacet import beckmann_ndf_tan2
-from .models import half_vector_terms
+from .models import fresnel_term, half_vector_terms
 from .transforms import unconstrained_to_vector
 
 __all__ = [
@@ -83,36 +82,36 @@ FRESNEL_FORMS = ("exact", "schlick", "none")
 
 
 class ModelSpec(eqx.Module):
-    """What a fit solves: the number of channels (static) and the model variant and loss (data).
+    """What a fit solves: the number of channels, the model variant and the loss (all static).
 
-    The Fresnel form, the coated flag and the loss are held as a small integer array
-    ``variant = [fresnel, coated, loss]`` and selected inside the compiled program with
-    ``lax.switch`` (only the chosen branch runs), so one compiled solver serves every variant:
-    switching ``--fresnel`` or ``--loss`` does not recompile. Only ``n_channels`` is static.
+    ``variant = (fresnel, coated, loss)`` as indices into :data:`FRESNEL_FORMS`, (False, True) and
+    :data:`~brdf_fit.losses.LOSSES`. Static, so every jit that receives a spec specialises on it.
+    (An earlier design held the variant as data and chose it with ``lax.switch``, so that one
+    compilation served every variant; the switch kept XLA from fusing across it: the residuals
+    and Jacobian of 100,000 samples took 3.5 ms instead of 2.2 ms, and a first fit of a Cornell
+    file compiled for 0.8 s longer, compiling every branch.)
     """
 
     n_channels: int = eqx.field(static=True)
-    variant: jax.Array
+    variant: tuple[int, int, int] = eqx.field(static=True)
 
     def __init__(self, n_channels: int, fresnel: str = "exact", coated: bool = False, loss: str = "log"):
         if fresnel not in FRESNEL_FORMS:
             raise ValueError(f"fresnel must be one of {FRESNEL_FORMS}, got {fresnel!r}")
         self.n_channels = int(n_channels)
-        code = [FRESNEL_FORMS.index(fresnel), int(bool(coated)), LOSSES.index(check_loss(loss))]
-        self.variant = jnp.asarray(np.asarray(code, dtype=np.int32))
+        self.variant = (FRESNEL_FORMS.index(fresnel), int(bool(coated)), LOSSES.index(check_loss(loss)))
 
     @property
     def fresnel(self) -> str:
-        """The Fresnel form (host side only: reads the concrete variant)."""
-        return FRESNEL_FORMS[int(self.variant[0])]
+        return FRESNEL_FORMS[self.variant[0]]
 
     @property
     def coated(self) -> bool:
-        return bool(int(self.variant[1]))
+        return bool(self.variant[1])
 
     @property
     def loss(self) -> str:
-        return LOSSES[int(self.variant[2])]
+        return LOSSES[self.variant[2]]
 
     @property
     def size(self) -> int:
@@ -124,17 +123,12 @@ class ModelSpec(eqx.Module):
         return theta[..., 0], theta[..., 1], theta[..., 2 : 2 + c], theta[..., 2 + c :]
 
     def fresnel_term(self, n: jax.Array, cos_theta: jax.Array) -> jax.Array:
-        """F at ``cos_theta`` from the relative index ``n``, in the chosen form (one branch runs)."""
-        branches = [
-            lambda c, eta: fresnel_exact(c, 1.0, eta),
-            lambda c, eta: fresnel_schlick(c, r0_from_ior(1.0, eta)),
-            lambda c, eta: jnp.ones_like(c),
-        ]
-        return jax.lax.switch(self.variant[0], branches, cos_theta, jnp.asarray(n, cos_theta.dtype))
+        """F at ``cos_theta`` from the relative index ``n``, in the chosen form."""
+        return fresnel_term(self.fresnel, cos_theta, jnp.asarray(n, cos_theta.dtype))
 
     def diffuse_weight(self, f: jax.Array) -> jax.Array:
         """``1 - F`` for the coated form, else 1."""
-        return jnp.where(self.variant[1] == 1, 1.0 - f, jnp.ones_like(f))
+        return 1.0 - f if self.coated else jnp.ones_like(f)
 
 
 def linear_basis(spec: ModelSpec, m: jax.Array, n: jax.Array, geom: Geometry) -> tuple[jax.Array, jax.Array]:
@@ -177,4 +171,4 @@ def theta_of(u: jax.Array, data: ProblemData) -> jax.Array:
 def residuals_theta(spec: ModelSpec, theta: jax.Array, data: ProblemData) -> jax.Array:
     """Flat residual vector (N C,) of the loss at the constrained ``theta``."""
     f = model_values(spec, theta, data.geom)
-    return loss_residuals_switch(spec.variant[2], f, data.y, data.geom.cos_i, data.sqrt_w).reshape(-1)
+    return loss_residuals(spec.loss, f, data.y, data.geom.cos_i, data.sqrt_w).reshape(-1)

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import export_cache
 from .init import grid_scan
-from .losses import linear_weights_switch, log_residuals
+from .losses import linear_weights, log_residuals
 from .problem import Geometry, ModelSpec, ProblemData, geometry_terms, linear_basis, residuals_theta
 
 __all__ = ["active_set_update", "diagnose", "prepare", "progress_bar", "to_theta", "to_u", "with_masks"]
@@ -39,7 +39,7 @@ def prepare(
     geom = geometry_terms(wi, wo)
     sqrt_w = jnp.sqrt(w)
     data = ProblemData(geom=geom, y=y, sqrt_w=sqrt_w, free=free, theta_fixed=theta_fixed)
-    w_lin = linear_weights_switch(spec.variant[2], y, geom.cos_i) * sqrt_w
+    w_lin = linear_weights(spec.loss, y, geom.cos_i) * sqrt_w
     cost, theta = grid_scan(spec, data, w_lin, m_grid, n_grid)
     return data, cost, theta
 
