@@ -66,6 +66,40 @@ class LikelihoodData(eqx.Module):
 
 _model_values = eqx.filter_jit(model_values)
 
+#: Compiler options of the log-probability: no YNNPACK fusion. XLA's CPU backend (jaxlib 0.10)
+#: hands the logarithm, square and sum over the samples to a YNNPACK kernel, which here is slower
+#: than its own fused loop: 16 walkers x 1439 samples take 0.30 ms instead of 0.49 ms
+#: (``scripts/bench_posterior.py``). Fits are not affected (measured: no gain), so the option is
+#: set for this one function rather than globally.
+LOG_PROB_COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+
+
+class _JitWithFallback:
+    """``jax.jit(fn, compiler_options=...)``, falling back to plain ``jax.jit(fn)`` when this
+    jaxlib does not know an option (it says so at the first compilation), and inside other
+    transformations (jax accepts compiler options on top-level calls only)."""
+
+    def __init__(self, fn: Any, options: dict[str, Any]):
+        self._plain = jax.jit(fn)
+        try:
+            self._fn = jax.jit(fn, compiler_options=options)
+        except TypeError:  # a jax without compiler_options
+            self._fn = self._plain
+        self._checked = self._fn is self._plain
+
+    def __call__(self, *args: Any) -> Any:
+        if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
+            return self._plain(*args)
+        if self._checked:
+            return self._fn(*args)
+        try:
+            out = self._fn(*args)
+        except Exception:  # an unknown option; any other error is raised again by the plain jit
+            self._fn = self._plain
+            out = self._fn(*args)
+        self._checked = True
+        return out
+
 
 @functools.lru_cache(maxsize=32)
 def _compiled(
@@ -158,7 +192,7 @@ def _compiled(
         ll = jax.vmap(log_lik_one, in_axes=(0, 0, None))(theta, scales, d)
         return terms, log_jac, ll
 
-    return jax.jit(components)
+    return _JitWithFallback(components, LOG_PROB_COMPILER_OPTIONS)
 
 
 @dataclass(frozen=True, eq=False)
