@@ -162,7 +162,7 @@ class CookTorrance(eqx.Module):
         t = half_vector_terms(wi, wo)
         valid = t["valid"]
         d = beckmann_ndf_tan2(t["tan2_h"], t["cos2_h"], self.m)
-        lobe = jnp.where(valid, d * _geometry_numerator(t, self.geometry), 0.0) / _four_cos_cos(t)
+        lobe = d * geometry_factor(t, self.geometry)
         f = self.fresnel_term(t["o_dot_h"])
         return jnp.where(valid, f, jnp.zeros_like(f)), lobe, valid
 

@@ -26,7 +26,7 @@ from jax.typing import ArrayLike
 
 from .losses import LOSSES, check_loss, loss_residuals
 from .microfacet import beckmann_ndf_tan2
-from .models import fresnel_term, half_vector_terms
+from .models import fresnel_term, geometry_factor, half_vector_terms
 from .transforms import unconstrained_to_vector
 
 __all__ = [
@@ -58,16 +58,9 @@ class Geometry(eqx.Module):
 def geometry_terms(wi: ArrayLike, wo: ArrayLike, geometry: str = "cook-torrance") -> Geometry:
     """Precompute :class:`Geometry` for direction pairs ``wi, wo`` of shape (N, 3)."""
     t = half_vector_terms(wi, wo)
-    if geometry == "cook-torrance":
-        # V-cavity G (seed): min(1, 2 (n.h) min(n.wi, n.wo) / (wo.h)); wo.h > 0 on valid lanes and
-        # replaced by 1 on the others by half_vector_terms.
-        g = jnp.minimum(1.0, 2.0 * t["cos_h"] * jnp.minimum(t["cos_i"], t["cos_o"]) / t["o_dot_h"])
-    elif geometry == "none":
-        g = jnp.ones_like(t["cos_h"])
-    else:
-        raise ValueError(f"geometry must be 'cook-torrance' or 'none', got {geometry!r}")
+    # V-cavity G (seed) over 4 (n.wi)(n.wo), 0 on invalid lanes; the cosines are floored there
+    g_factor = geometry_factor(t, geometry)
     valid = t["valid"]
-    g_factor = jnp.where(valid, g / (4.0 * t["cos_i"] * t["cos_o"]), 0.0)
     return Geometry(
         cos_i=jnp.where(valid, jnp.asarray(wi)[..., 2], 0.0),
         tan2_h=t["tan2_h"],
