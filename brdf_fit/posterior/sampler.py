@@ -21,6 +21,7 @@ References
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import os
@@ -69,6 +70,18 @@ def _fingerprint(table_arrays: tuple[np.ndarray, ...], meta: dict[str, Any]) -> 
     return h.hexdigest()
 
 
+def _in_float64(fn):
+    """Run ``fn`` with float64 enabled, whatever the global setting (the whole posterior is float64)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any):
+        with jax.enable_x64(True):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@_in_float64
 def posterior(
     table: Any,
     fit_result: FitResult | CookTorrance | None = None,
@@ -136,47 +149,6 @@ def posterior(
         Before sampling: too few walkers, an impossible prior, a NaN or zero initial probability,
         an existing backend file without ``resume`` / ``force``, a fit_result for another table.
     """
-    with jax.enable_x64(True):  # the whole posterior in float64, whatever the global setting
-        return _posterior(
-            table,
-            fit_result,
-            priors,
-            noise,
-            nwalkers,
-            nsteps,
-            seed,
-            backend_path,
-            resume,
-            force,
-            progress,
-            fixed,
-            fresnel,
-            coated,
-            burn_in,
-            thin,
-            find_mode,
-        )
-
-
-def _posterior(
-    table,
-    fit_result,
-    priors,
-    noise,
-    nwalkers,
-    nsteps,
-    seed,
-    backend_path,
-    resume,
-    force,
-    progress,
-    fixed,
-    fresnel,
-    coated,
-    burn_in,
-    thin,
-    find_mode,
-) -> Posterior:
     t_start = time.perf_counter()
     try:
         import emcee
