@@ -6,7 +6,8 @@ moves the bytes the evaluation must read (wi and wo) from one preallocated array
 ``np.copyto``: the speed of light for a function that streams its inputs once. A second column
 times ``src.copy()``, which allocates its result as every JAX call must: a fresh buffer above
 glibc's mmap threshold (32 MB) is new pages from the kernel each call, and those page faults cost
-as much as the copy itself.
+as much as the copy itself. ``evaluate_into`` streams into one donated buffer instead, as
+``np.copyto`` does into its preallocated destination: the like-for-like comparison with the copy.
 
     python scripts/bench_eval.py [--n 4000000] [--repeats 7] [--json bench_eval.json]
 """
@@ -91,15 +92,23 @@ def bench_dtype(dtype, n: int, repeats: int) -> dict:
     compile_s = time.perf_counter() - t0
     src = np.concatenate([wi, wo], axis=1)
     dst = np.empty_like(src)
+    buffer = [bf.evaluate_into(p, jwi, jwo)]
+
+    def into():
+        buffer[0] = bf.evaluate_into(p, jwi, jwo, buffer[0])
+        buffer[0].block_until_ready()
+
+    into()  # compiles the donating program
     med = interleaved_medians(
         {
             "jax": lambda: f(p, jwi, jwo).block_until_ready(),
+            "into": into,
             "copy": lambda: np.copyto(dst, src),
             "alloc": lambda: src.copy(),
         },
         repeats,
     )
-    t_jax, t_copy, t_alloc = med["jax"], med["copy"], med["alloc"]
+    t_jax, t_into, t_copy, t_alloc = med["jax"], med["into"], med["copy"], med["alloc"]
     args = (wi, wo, dtype(0.2), kd.astype(dtype), ks.astype(dtype), dtype(1.5))
     t_np = interleaved_medians({"numpy": lambda: numpy_cook_torrance(*args)}, max(3, repeats // 2))["numpy"]
     # Same answers (the NumPy path is an independent implementation of the same formula).
@@ -124,7 +133,10 @@ def bench_dtype(dtype, n: int, repeats: int) -> dict:
         jax_samples_per_s=n / t_jax,
         numpy_samples_per_s=n / t_np,
         copy_samples_per_s=n / t_copy,
+        into_s=t_into,
         jax_over_copy=(n / t_jax) / (n / t_copy),
+        into_over_copy=t_copy / t_into,
+        into_equals_evaluate=bool(np.array_equal(np.asarray(buffer[0]), np.asarray(f(p, jwi, jwo)))),
         jax_over_alloc_copy=t_alloc / t_jax,
         jax_over_numpy=t_np / t_jax,
         max_rel_diff_vs_numpy=err,
@@ -144,12 +156,12 @@ def main() -> None:
     print(f"evaluate() throughput, {n:,} direction pairs, 3 channels; medians of {args.repeats} runs")
     print(
         f"{'dtype':8} {'jax Msamp/s':>12} {'numpy Msamp/s':>14} {'copy Msamp/s':>13} "
-        f"{'jax/copy':>9} {'jax/alloc-copy':>15} {'jax/numpy':>10} {'compile s':>10}"
+        f"{'jax/copy':>9} {'into/copy':>10} {'jax/alloc-copy':>15} {'jax/numpy':>10} {'compile s':>10}"
     )
     for r in rows:
         print(
             f"{r['dtype']:8} {r['jax_samples_per_s'] / 1e6:12.1f} {r['numpy_samples_per_s'] / 1e6:14.1f} "
-            f"{r['copy_samples_per_s'] / 1e6:13.1f} {r['jax_over_copy']:9.2f} "
+            f"{r['copy_samples_per_s'] / 1e6:13.1f} {r['jax_over_copy']:9.2f} {r['into_over_copy']:10.2f} "
             f"{r['jax_over_alloc_copy']:15.2f} {r['jax_over_numpy']:10.1f} {r['compile_s']:10.2f}"
         )
     meta = dict(
@@ -160,6 +172,7 @@ def main() -> None:
     )
     with open(args.json, "w") as fh:
         json.dump(dict(meta=meta, rows=rows), fh, indent=2)
+    print("jax: evaluate (a fresh output each call); into: evaluate_into, one donated output buffer")
     print(f"wrote {args.json}")
 
 

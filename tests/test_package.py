@@ -9,6 +9,7 @@ PUBLIC = [
     "CookTorrance",
     "BlinnPhong",
     "evaluate",
+    "evaluate_into",
     "beckmann_ndf",
     "geometry_cook_torrance",
     "fresnel_exact",
