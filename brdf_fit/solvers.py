@@ -147,12 +147,14 @@ def _solve_jaxopt(
 
 
 @eqx.filter_jit
-def _residual(fn: ResidualFn, u: jax.Array, data: ProblemData) -> jax.Array:
+def jitted_residual(fn: ResidualFn, u: jax.Array, data: ProblemData) -> jax.Array:
+    """The residual vector at one unconstrained point, compiled: what SciPy's solvers call."""
     return fn(u, data)
 
 
 @eqx.filter_jit
-def _jacobian(fn: ResidualFn, u: jax.Array, data: ProblemData) -> jax.Array:
+def jitted_jacobian(fn: ResidualFn, u: jax.Array, data: ProblemData) -> jax.Array:
+    """The (n_residuals, n_params) Jacobian at one unconstrained point, compiled (forward mode)."""
     return jax.jacfwd(fn)(u, data)
 
 
@@ -173,10 +175,10 @@ def _solve_scipy(
             return jnp.asarray(u)
 
         def res(x: np.ndarray, d: ProblemData = d, full=full) -> np.ndarray:
-            return np.asarray(_residual(fn, full(x), d))
+            return np.asarray(jitted_residual(fn, full(x), d))
 
         def jac(x: np.ndarray, d: ProblemData = d, full=full, free: np.ndarray = free) -> np.ndarray:
-            return np.asarray(_jacobian(fn, full(x), d))[:, free]
+            return np.asarray(jitted_jacobian(fn, full(x), d))[:, free]
 
         try:
             out = least_squares(

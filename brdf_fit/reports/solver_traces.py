@@ -20,21 +20,11 @@ import numpy as np
 
 from ..jacobian import ResidualFn
 from ..problem import ModelSpec, ProblemData
-from ..solvers import make_optx_solver
+from ..solvers import jitted_jacobian, jitted_residual, make_optx_solver
 
 __all__ = ["trace_jaxopt", "trace_optx", "trace_scipy"]
 
 Record = Callable[[np.ndarray], None]
-
-
-@eqx.filter_jit
-def _residual(fn: ResidualFn, u: jax.Array, data: ProblemData) -> jax.Array:
-    return fn(u, data)
-
-
-@eqx.filter_jit
-def _jacobian(fn: ResidualFn, u: jax.Array, data: ProblemData) -> jax.Array:
-    return jax.jacfwd(fn)(u, data)
 
 
 class _LSQ(eqx.Module):
@@ -146,11 +136,11 @@ def trace_scipy(
     times: list[float] = []
     best = [np.inf]
     x0 = jnp.asarray(u0)
-    jax.block_until_ready((_residual(fn, x0, data), _jacobian(fn, x0, data)))  # compile first
+    jax.block_until_ready((jitted_residual(fn, x0, data), jitted_jacobian(fn, x0, data)))  # compile first
     t0 = time.perf_counter()
 
     def res(x: np.ndarray) -> np.ndarray:
-        r = np.asarray(_residual(fn, jnp.asarray(x), data))
+        r = np.asarray(jitted_residual(fn, jnp.asarray(x), data))
         c = 0.5 * float(np.dot(r, r))
         if c < best[0]:  # the best point so far: what the solver would return if stopped now
             best[0] = c
@@ -159,7 +149,7 @@ def trace_scipy(
         return r
 
     def jac(x: np.ndarray) -> np.ndarray:
-        return np.asarray(_jacobian(fn, jnp.asarray(x), data))
+        return np.asarray(jitted_jacobian(fn, jnp.asarray(x), data))
 
     least_squares(
         res,
