@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 
 import numpy as np
 import pytest
@@ -134,6 +135,15 @@ def test_demo_recovers_the_truth(tmp_path, capsys):
     assert "8 of 8 fitted parameters lie within 3 standard errors of the truth" in out
     params, doc = load_params(tmp_path / "params.json")
     assert doc["source"]["true_params"]["m"] == 0.13 and abs(float(params.m) - 0.13) < 0.01
+
+
+def test_demo_takes_every_fit_flag(capsys):
+    # --max-steps is one of the shared fit flags; the demo once parsed it and then ignored it.
+    assert main(["demo", "--max-steps", "1", "--n-starts", "1", "--fix", "n=1.5"]) == 1
+    captured = capsys.readouterr()
+    assert "status max_steps" in captured.out and "max_steps = 1 steps" in captured.err
+    assert re.search(r"^  n +1\.5 +fixed", captured.out, re.M)
+    assert "of 7 fitted parameters" in captured.out
 
 
 def test_parse_fix():

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .fit import add_fit_arguments, parse_fix, setup_jax
+from .fit import add_fit_arguments, fit_options, setup_jax
 
 #: The demo material: a glossy blue paint, close to the Cornell "Krylon Blue" fit.
 DEMO_TRUTH = {"m": 0.13, "n": 1.5, "kd": [0.03, 0.06, 0.24], "ks": [0.72, 0.73, 0.81]}
@@ -85,18 +85,7 @@ def run(args: argparse.Namespace) -> int:
         f"brdf-fit demo: {table.n_samples} samples on the Cornell PCG gonioreflectometer geometry, "
         f"channels R, G, B, {100 * args.noise:g}% log-normal noise (seed {args.seed})"
     )
-    result = fit(
-        table,
-        model=args.model,
-        loss=args.loss,
-        solver=args.solver,
-        fresnel=args.fresnel,
-        coated=args.coated,
-        fixed=parse_fix(args.fix),
-        n_starts=args.n_starts,
-        covariance=args.covariance,
-        progress=True,
-    )
+    result = fit(table, **fit_options(args), progress=True)
     print(result.summary(truth if args.model == "cook-torrance" else None))
     if result.params is not None and args.model == "cook-torrance":
         t = np.concatenate([[DEMO_TRUTH["m"], DEMO_TRUTH["n"]], DEMO_TRUTH["kd"], DEMO_TRUTH["ks"]])

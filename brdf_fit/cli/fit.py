@@ -106,6 +106,21 @@ def add_fit_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--covariance", choices=["robust", "gauss-newton"], default="robust")
 
 
+def fit_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The keyword arguments of ``brdf_fit.fit`` given by the flags of :func:`add_fit_arguments`."""
+    return dict(
+        model=args.model,
+        loss=args.loss,
+        solver=args.solver,
+        fresnel=args.fresnel,
+        coated=args.coated,
+        fixed=parse_fix(args.fix),
+        n_starts=args.n_starts,
+        max_steps=args.max_steps,
+        covariance=args.covariance,
+    )
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "fit",
@@ -217,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
     from ..fit import fit
     from ..params_io import save_params
 
-    fixed = parse_fix(args.fix)
+    options = fit_options(args)  # parses --fix, so that its errors come before any work
     targets = output_paths(list(args.files), args.out)
     for t in targets:  # refuse before any work is done
         check_writable(t, force=args.force)
@@ -226,19 +241,7 @@ def run(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         raw = data_loaders.load(path)
         table = choose_channels(raw, args.channels)
-        result = fit(
-            table,
-            model=args.model,
-            loss=args.loss,
-            solver=args.solver,
-            fresnel=args.fresnel,
-            coated=args.coated,
-            fixed=fixed,
-            n_starts=args.n_starts,
-            max_steps=args.max_steps,
-            covariance=args.covariance,
-            progress=not args.quiet,
-        )
+        result = fit(table, **options, progress=not args.quiet)
         if not args.quiet:
             print(f"{path}: {result.n_samples} samples, channels {', '.join(result.channels)}")
             print(result.summary())
