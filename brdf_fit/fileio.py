@@ -1,4 +1,5 @@
-"""Writing files without losing what the user has: atomic replace, no overwrite unless asked."""
+"""Files the user gives and gets: reads whose errors name the file and what was expected; writes
+that never lose what the user has (atomic replace, no overwrite unless asked)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,49 @@ from pathlib import Path
 
 from .errors import BRDFFitError
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "check_writable"]
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "check_writable",
+    "read_input_bytes",
+    "read_input_text",
+    "require_file",
+]
+
+
+def require_file(path: str | os.PathLike, expected: str) -> Path:
+    """Check, before any work, that a path the user named is an existing file (not a folder)."""
+    path = Path(path)
+    if not path.is_file():
+        kind = "is a directory" if path.is_dir() else "no such file"
+        raise BRDFFitError(f"{path}: {kind} (expected {expected})")
+    return path
+
+
+def read_input_bytes(path: str | os.PathLike, expected: str) -> bytes:
+    """The bytes of a file the user named; a missing file, a folder or an unreadable file is a
+    :class:`BRDFFitError` naming the path and ``expected`` (what the file should have been)."""
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise BRDFFitError(f"{path}: no such file (expected {expected})") from None
+    except IsADirectoryError:
+        raise BRDFFitError(f"{path}: is a directory (expected {expected})") from None
+    except PermissionError:
+        raise BRDFFitError(f"{path}: permission denied (expected a readable {expected})") from None
+
+
+def read_input_text(path: str | os.PathLike, expected: str) -> str:
+    """:func:`read_input_bytes` decoded as UTF-8; other bytes are an error naming the offset."""
+    data = read_input_bytes(path, expected)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise BRDFFitError(
+            f"{Path(path)}: not a UTF-8 text file (byte 0x{data[e.start]:02x} at offset {e.start}; "
+            f"expected {expected})"
+        ) from None
 
 
 def check_writable(path: str | os.PathLike, *, force: bool = False) -> Path:

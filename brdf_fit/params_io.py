@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from .errors import BRDFFitError
-from .fileio import atomic_write_text
+from .fileio import atomic_write_text, read_input_text
 from .models import FRESNEL_FORMS, GEOMETRY_FORMS, CookTorrance
 
-__all__ = ["CONVENTION", "SCHEMA_VERSION", "load_params", "params_to_dict", "save_params"]
+__all__ = ["CONVENTION", "SCHEMA_VERSION", "json_default", "load_params", "params_to_dict", "save_params"]
 
 SCHEMA_VERSION = 1
 CONVENTION = (
@@ -65,11 +65,12 @@ def save_params(
     """Write ``params.json`` atomically; refuses to replace an existing file unless ``overwrite``."""
     d = params_to_dict(params, channels)
     d.update(extra)
-    text = json.dumps(d, indent=2, allow_nan=False, default=_json_default) + "\n"
+    text = json.dumps(d, indent=2, allow_nan=False, default=json_default) + "\n"
     return atomic_write_text(path, text, force=overwrite)
 
 
-def _json_default(x: Any) -> Any:
+def json_default(x: Any) -> Any:
+    """``json.dumps(default=...)``: NumPy scalars and arrays (and JAX arrays) as plain JSON."""
     if isinstance(x, np.generic):
         return x.item()
     if hasattr(x, "__array__"):
@@ -87,12 +88,7 @@ def load_params(path: str | os.PathLike) -> tuple[CookTorrance, dict[str, Any]]:
         the wrong type or range.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BRDFFitError(f"{path}: no such file") from None
-    except UnicodeDecodeError:
-        raise BRDFFitError(f"{path}: not a text file (expected params.json)") from None
+    text = read_input_text(path, "a params.json file")
     try:
         d = json.loads(text)
     except json.JSONDecodeError as e:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BRDFFitError
+from ..fileio import read_input_text
 
 ANGLE_COLUMNS = ("theta_i", "phi_i", "theta_o", "phi_o")
 
@@ -76,12 +77,7 @@ def builtin_grid() -> np.ndarray:
 
 def read_angles_csv(path: Path) -> np.ndarray:
     """Rows of (theta_i, phi_i, theta_o, phi_o) in degrees; errors name the file and line."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BRDFFitError(f"{path}: no such file") from None
-    except UnicodeDecodeError:
-        raise BRDFFitError(f"{path}: not a text CSV file") from None
+    text = read_input_text(path, "a CSV of theta_i, phi_i, theta_o, phi_o in degrees")
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if header is None:

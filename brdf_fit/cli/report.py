@@ -38,7 +38,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import jax
 
-    from ..errors import BRDFFitError
+    from ..fileio import require_file
 
     jax.config.update("jax_enable_x64", True)
     try:  # the persistent compilation cache of brdf-fit fit, when that module provides it
@@ -49,8 +49,7 @@ def run(args: argparse.Namespace) -> int:
         enable_compilation_cache()
     from ..reports.build import build_report
 
-    if not args.file.is_file():
-        raise BRDFFitError(f"{args.file}: no such file")
+    require_file(args.file, "a BRDF file")  # before the report's imports and compilation
     t0 = time.perf_counter()
 
     def progress(stage: str) -> None:

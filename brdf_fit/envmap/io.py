@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BRDFFitError
-from ..fileio import atomic_write_bytes
+from ..fileio import atomic_write_bytes, read_input_bytes, require_file
 from .layout import cube_to_strip, equirect_to_cube, strip_to_cube
 from .png import encode_png
 
@@ -157,12 +157,7 @@ def encode_hdr(image: np.ndarray) -> bytes:
 
 
 def read_hdr(path: str | os.PathLike) -> np.ndarray:
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise BRDFFitError(f"{path}: no such file") from None
-    return decode_hdr(data, str(path))
+    return decode_hdr(read_input_bytes(path, "a Radiance .hdr image"), str(path))
 
 
 def write_hdr(path: str | os.PathLike, image: np.ndarray, *, force: bool = False) -> Path:
@@ -191,8 +186,7 @@ def _openexr(path):
 def read_exr(path: str | os.PathLike) -> np.ndarray:
     """Read an OpenEXR image as float32 ``(H, W, C)``: RGB, or its single channel."""
     path = Path(path)
-    if not path.exists():
-        raise BRDFFitError(f"{path}: no such file")
+    require_file(path, "an OpenEXR image")  # the binding's own errors for these say less
     oexr = _openexr(path)
     try:
         with oexr.File(str(path), separate_channels=True) as f:

@@ -14,11 +14,11 @@ from __future__ import annotations
 import os
 import struct
 import zlib
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import BRDFFitError
+from ..fileio import read_input_bytes
 
 __all__ = ["decode_png", "encode_png", "read_png"]
 
@@ -127,12 +127,7 @@ def _decode_with_pillow(data: bytes, name: str, depth: int, colour: int, interla
 
 def read_png(path: str | os.PathLike) -> np.ndarray:
     """Read a PNG file: ``(H, W, C)`` uint8 or uint16; errors name the file."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise BRDFFitError(f"{path}: no such file") from None
-    return decode_png(data, str(path))
+    return decode_png(read_input_bytes(path, "a PNG image"), str(path))
 
 
 def encode_png(image: np.ndarray) -> bytes:

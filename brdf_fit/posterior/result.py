@@ -12,7 +12,7 @@ import numpy as np
 
 from ..diagnostics import FitWarning
 from ..fileio import atomic_write_text
-from ..params_io import params_to_dict
+from ..params_io import json_default, params_to_dict
 from .diagnostics import ChainDiagnostics
 from .laplace import LaplaceComparison
 from .noise import NoiseModel
@@ -20,14 +20,6 @@ from .space import SamplingSpace
 from .summary import PosteriorSummary
 
 __all__ = ["Posterior"]
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.generic):
-        return x.item()
-    if hasattr(x, "__array__"):
-        return np.asarray(x).tolist()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,7 +191,7 @@ class Posterior:
 
     def save_params(self, path: str | os.PathLike, *, overwrite: bool = False) -> Path:
         """Write :meth:`params_document` as ``params.json``; never replaces a file unless ``overwrite``."""
-        text = json.dumps(self.params_document(), indent=2, allow_nan=False, default=_json_default) + "\n"
+        text = json.dumps(self.params_document(), indent=2, allow_nan=False, default=json_default) + "\n"
         return atomic_write_text(path, text, force=overwrite)
 
     # ----------------------------------------------------------------- plots

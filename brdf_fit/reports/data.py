@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import BRDFFitError
+from ..fileio import require_file
 
 __all__ = ["COLOURS", "load_report_table", "table_name"]
 
@@ -32,10 +33,7 @@ def load_report_table(table_or_path: Any, colour: str = "auto") -> Any:
     if isinstance(table_or_path, (str, os.PathLike)):
         import data_loaders
 
-        path = Path(table_or_path)
-        if not path.is_file():
-            raise BRDFFitError(f"{path}: no such file")
-        table = data_loaders.load(path)
+        table = data_loaders.load(require_file(table_or_path, "a BRDF file"))
     else:
         table = table_or_path
         for attr in ("wi", "wo", "values", "channels"):

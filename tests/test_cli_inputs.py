@@ -1,0 +1,65 @@
+"""Every subcommand handed a folder, a missing file or non-text bytes where it wants a file: exit 2 and
+one line naming the path and what was expected, never a traceback."""
+
+from __future__ import annotations
+
+import pytest
+
+import brdf_fit as bf
+from brdf_fit.cli import main
+from brdf_fit.errors import BRDFFitError
+from brdf_fit.fileio import read_input_text, require_file
+from brdf_fit.params_io import save_params
+
+# (arguments with {bad} for the path under test and {params} for a valid params.json, what is expected)
+COMMANDS = {
+    "eval": (["eval", "--directions", "{bad}.csv"], "a CSV of theta_i"),
+    "export-params": (["export", "{bad}.json", "--scene", "closeup.toml", "--target", "glsl"], "params.json"),
+    "envmap-params": (["envmap", "{bad}.json"], "params.json"),
+    "envmap-hdr": (["envmap", "{params}", "--env", "{bad}.hdr"], "Radiance .hdr"),
+    "envmap-exr": (["envmap", "{params}", "--env", "{bad}.exr"], "OpenEXR"),
+    "normalmap": (["normalmap", "{bad}.png"], "PNG image"),
+    "info": (["info", "{bad}.astm"], "BRDF file"),
+    "fit": (["fit", "{bad}.astm"], "BRDF file"),
+    "posterior": (["posterior", "{bad}.astm"], "BRDF file"),
+    "report": (["report", "{bad}.astm"], "BRDF file"),
+}
+
+
+@pytest.fixture
+def params_json(tmp_path):
+    return save_params(tmp_path / "params.json", bf.CookTorrance(m=0.2, kd=0.1, ks=0.3, n=1.5), ["Y"])
+
+
+@pytest.mark.parametrize("kind", ["folder", "missing"])
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_a_folder_or_a_missing_file_is_one_line_naming_it(tmp_path, params_json, capsys, command, kind):
+    argv, expected = COMMANDS[command]
+    bad = tmp_path / "input"
+    argv = [a.format(bad=bad, params=params_json) for a in argv]
+    path = next(a for a in argv if a.startswith(str(bad)))
+    if kind == "folder":
+        (tmp_path / path).mkdir()
+    out = tmp_path / "out"
+    rc = main([*argv, "--out", str(out)] if command not in ("info", "eval") else argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert path in err[0] and expected in err[0]
+    assert ("is a directory" if kind == "folder" else "no such file") in err[0]
+    assert not out.exists()  # refused before anything was written
+
+
+def test_non_utf8_text_names_the_byte_and_its_offset(tmp_path):
+    p = tmp_path / "params.json"
+    p.write_bytes(b'{"m": 0.1,\n "kd": "\xe9"}')
+    with pytest.raises(BRDFFitError, match=r"params.json: not a UTF-8 text file \(byte 0xe9 at offset 19"):
+        read_input_text(p, "a params.json file")
+    with pytest.raises(BRDFFitError, match="not a UTF-8 text file"):
+        bf.load_params(p)
+
+
+def test_require_file_returns_the_path_of_an_existing_file(tmp_path):
+    p = tmp_path / "a.astm"
+    p.write_text("x")
+    assert require_file(str(p), "a BRDF file") == p
