@@ -23,7 +23,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax.typing import ArrayLike
 
-from ._numerics import safe_sqrt, tiny_of
+from ._numerics import cosine_floor, safe_sqrt, tiny_of
 
 __all__ = ["fresnel_conductor", "fresnel_exact", "fresnel_schlick", "ior_from_r0", "r0_from_ior"]
 
@@ -64,13 +64,16 @@ def fresnel_exact(cos_theta: ArrayLike, n_i: ArrayLike = 1.0, n_t: ArrayLike = 1
     # tested case), and an index-matched interface stays exactly non-TIR at grazing incidence.
     g2 = c * c + (1.0 - eta) * (1.0 + eta)
     # Total internal reflection: no real refracted direction. R = 1 (continuous at the critical
-    # angle, where the formula itself gives 1).
-    tir = g2 <= 0.0
+    # angle, where g2 = 0 and the formula itself gives 1). Strictly below 0: g2 = 0 also holds for
+    # the index-matched interface at exactly grazing incidence, which must stay R = 0.
+    tir = g2 < 0.0
     g = safe_sqrt(g2)
-    # g + c vanishes only for n_i = n_t at grazing incidence (a 0/0 limit); any positive floor
-    # gives R = 0 there, the value of the index-matched interface everywhere else.
+    # g + c vanishes only for n_i = n_t at grazing incidence (a 0/0 limit, g - c = 0 too); a floor
+    # whose square (and the square's square, in a reverse-mode derivative) stays normal gives
+    # R = 0 there, the value of the index-matched interface everywhere else. Elsewhere
+    # g + c >= sqrt(|1 - eta^2|), far above the floor.
     tiny = tiny_of(g)
-    gpc = jnp.maximum(g + c, tiny)
+    gpc = jnp.maximum(g + c, cosine_floor(g))
     gmc = g - c
     # c (g - c) + eta^2 > 0 wherever a refracted direction exists (|c (g - c)| < eta^2 there);
     # the floor only keeps the TIR lanes, masked below, finite.

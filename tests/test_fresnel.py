@@ -65,6 +65,15 @@ def test_fresnel_index_matched_interface_reflects_nothing():
     np.testing.assert_allclose(r, 0.0, atol=1e-15)
 
 
+@pytest.mark.parametrize("index", [1.0, 1.3])
+def test_fresnel_index_matched_interface_at_exactly_grazing_incidence(index):
+    # cos = 0 exactly makes g^2 = c^2 + (1 - eta)(1 + eta) = 0, as at a critical angle; it is not
+    # total internal reflection (once mistaken for it: R = 1).
+    assert float(bf.fresnel_exact(0.0, index, index)) == 0.0
+    g = jax.grad(lambda c: bf.fresnel_exact(c, index, index))(0.0)
+    assert np.isfinite(float(g))
+
+
 def test_r0_from_ior_textbook_value():
     assert float(bf.r0_from_ior(1.0, 1.5)) == pytest.approx(0.04, rel=1e-12)
     assert float(bf.ior_from_r0(0.04)) == pytest.approx(1.5, rel=1e-12)
