@@ -109,6 +109,13 @@ def test_user_errors_exit_2_with_the_key(tmp_path, params_json, capsys):
     assert rc == 2 and "no such scene file" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("name", ["studio", "studio.toml"])
+def test_a_shipped_scene_by_its_bare_name(tmp_path, params_json, capsys, name):
+    out = tmp_path / "o"
+    assert main(["export", str(params_json), "--scene", name, "--target", "json", "--out", str(out)]) == 0
+    assert json.loads((out / "plan.json").read_text())["scene"]["name"] == "studio"
+
+
 def test_environment_scene_without_maps(tmp_path, params_json, capsys):
     out = tmp_path / "env"
     args = ["export", str(params_json), "--scene", "outdoor.toml", "--target", "glsl", "--out", str(out)]

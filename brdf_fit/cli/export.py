@@ -10,6 +10,9 @@ TARGET_CHOICES = ("glsl", "hlsl", "brdf-explorer", "mitsuba", "gltf", "json")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from ..export import example_scenes
+
+    examples = ", ".join(name.removesuffix(".toml") for name in example_scenes())
     p = sub.add_parser(
         "export",
         help="export fitted parameters to GLSL, HLSL, BRDF Explorer, Mitsuba 3, glTF or JSON",
@@ -25,7 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--scene",
         required=True,
-        help="scene description (.toml or .json), or the name of a shipped example (studio.toml, ...)",
+        help=f"scene file (.toml or .json; keys in brdf_fit/export/scene.py), or an example: {examples}",
     )
     p.add_argument("--target", required=True, choices=TARGET_CHOICES)
     p.add_argument("--out", required=True, type=Path, help="output directory (created if missing)")
@@ -44,9 +47,10 @@ def _scene(arg: str):
     from ..export import example_scene, example_scenes, load_scene
 
     path = Path(arg)
-    if path.exists() or path.suffix.lower() not in (".toml", ".json") or path.parent != Path("."):
+    if path.exists() or path.parent != Path("."):
         return load_scene(path)
-    if arg in example_scenes():
+    # A bare name that is not a file here: a shipped example, with or without .toml ("studio").
+    if (arg if arg.endswith(".toml") else f"{arg}.toml") in example_scenes():
         return example_scene(arg)
     raise BRDFFitError(f"{arg}: no such scene file (nor a shipped example: {', '.join(example_scenes())})")
 
