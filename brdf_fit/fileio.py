@@ -3,8 +3,10 @@ that never lose what the user has (atomic replace, no overwrite unless asked).""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 from .errors import BRDFFitError
@@ -13,6 +15,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "check_writable",
+    "output_folder",
     "read_input_bytes",
     "read_input_text",
     "require_file",
@@ -52,6 +55,22 @@ def read_input_text(path: str | os.PathLike, expected: str) -> str:
             f"{Path(path)}: not a UTF-8 text file (byte 0x{data[e.start]:02x} at offset {e.start}; "
             f"expected {expected})"
         ) from None
+
+
+@contextlib.contextmanager
+def output_folder(path: str | os.PathLike) -> Iterator[Path]:
+    """Create the folder ``path`` (and parents) for the block's outputs; if the block fails and the
+    folder is still empty, remove what this call created, so a failed run leaves no empty folders."""
+    path = Path(path)
+    created = [p for p in (path, *path.parents) if not p.exists()]
+    path.mkdir(parents=True, exist_ok=True)
+    try:
+        yield path
+    except BaseException:
+        for p in created:  # deepest first
+            with contextlib.suppress(OSError):  # not empty (or already gone): keep it
+                p.rmdir()
+        raise
 
 
 def check_writable(path: str | os.PathLike, *, force: bool = False) -> Path:

@@ -12,6 +12,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from ._optional import require
 from .diagnostics import COVARIANCES
 from .errors import BRDFFitError
 from .losses import LOSSES
@@ -166,6 +167,11 @@ def check_options(model: str, loss: str, solver: str, fresnel: str, covariance: 
     ):
         if value not in allowed:
             raise BRDFFitError(f"fit: unknown {what} {value!r}; expected one of {', '.join(allowed)}")
+    # The comparison solvers' packages, before any work is done.
+    if solver == "jaxopt-lm":
+        require("jaxopt", f"solver {solver!r}")
+    elif solver.startswith("scipy-"):
+        require("scipy", f"solver {solver!r}")
 
 
 def stack_tables(

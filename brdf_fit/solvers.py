@@ -41,6 +41,7 @@ import numpy as np
 import optimistix as optx
 
 from . import export_cache
+from ._optional import require
 from .jacobian import ResidualFn
 from .problem import ModelSpec, ProblemData
 
@@ -117,11 +118,8 @@ _solve_optx = eqx.filter_jit(_solve_optx_impl)
 def _solve_jaxopt(
     fn: ResidualFn, u0: jax.Array, data: ProblemData, max_steps: int, xtol: float, gtol: float
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    import warnings
-
-    with warnings.catch_warnings():  # "JAXopt is no longer maintained": it is here for comparison
-        warnings.simplefilter("ignore", DeprecationWarning)
-        import jaxopt
+    # "JAXopt is no longer maintained" (silenced by require): it is here for comparison.
+    jaxopt = require("jaxopt", "the jaxopt-lm solver")
 
     solver = jaxopt.LevenbergMarquardt(
         residual_fun=fn,
@@ -161,7 +159,7 @@ def jitted_jacobian(fn: ResidualFn, u: jax.Array, data: ProblemData) -> jax.Arra
 def _solve_scipy(
     method: str, fn: ResidualFn, u0: np.ndarray, data: ProblemData, max_steps: int, rtol: float
 ) -> tuple[np.ndarray, ...]:
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # present: checked by inputs.check_options
 
     us, codes, steps, costs = [], [], [], []
     for k, start in enumerate(np.asarray(u0)):

@@ -63,3 +63,28 @@ def test_require_file_returns_the_path_of_an_existing_file(tmp_path):
     p = tmp_path / "a.astm"
     p.write_text("x")
     assert require_file(str(p), "a BRDF file") == p
+
+
+def test_output_folder_removes_only_the_empty_folders_it_created(tmp_path):
+    from brdf_fit.fileio import output_folder
+
+    with pytest.raises(RuntimeError), output_folder(tmp_path / "a" / "b"):
+        raise RuntimeError("the sampler failed")
+    assert not (tmp_path / "a").exists()
+    (tmp_path / "kept").mkdir()
+    with pytest.raises(RuntimeError), output_folder(tmp_path / "kept" / "c") as out:
+        (out / "chain.h5").write_bytes(b"partial")  # something to resume from: kept
+        raise RuntimeError("interrupted")
+    assert (tmp_path / "kept" / "c" / "chain.h5").exists()
+
+
+def test_a_refused_posterior_run_leaves_no_folder(tmp_path, capsys):
+    from data_loaders import synthetic
+
+    wi, wo = synthetic.random_pairs(40, seed=1)
+    truth = bf.CookTorrance(m=0.2, kd=0.1, ks=0.4, n=1.5)
+    path = synthetic.measure(lambda a, b: bf.evaluate(truth, a, b), wi, wo, ["Y"]).save(tmp_path / "t.npz")
+    out = tmp_path / "post"
+    assert main(["posterior", str(path), "--walkers", "4", "--steps", "10", "--out", str(out)]) == 2
+    assert "walkers" in capsys.readouterr().err
+    assert not out.exists()

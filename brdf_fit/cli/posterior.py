@@ -11,8 +11,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from .._optional import require
 from ..errors import BRDFFitError
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_text, output_folder
 from ._args import positive_int
 from .fit import parse_fix
 
@@ -96,21 +97,22 @@ def run(args: argparse.Namespace) -> int:
             "is slow at that size (--color Y or rgb samples a colour table)",
             file=sys.stderr,
         )
-    out.mkdir(parents=True, exist_ok=True)
-    post = posterior(
-        table,
-        noise=args.noise,
-        nwalkers=args.walkers,
-        nsteps=args.steps,
-        seed=args.seed,
-        backend_path=out / "chain.h5",
-        resume=args.resume,
-        force=args.force,
-        progress=not args.quiet,
-        fixed=fixed or None,
-        fresnel=args.fresnel,
-        coated=args.coated,
-    )
+    require("matplotlib", "brdf-fit posterior (corner.png, trace.png)")  # before the sampling
+    with output_folder(out):  # a refusal or failure of the sampler leaves no empty folder behind
+        post = posterior(
+            table,
+            noise=args.noise,
+            nwalkers=args.walkers,
+            nsteps=args.steps,
+            seed=args.seed,
+            backend_path=out / "chain.h5",
+            resume=args.resume,
+            force=args.force,
+            progress=not args.quiet,
+            fixed=fixed or None,
+            fresnel=args.fresnel,
+            coated=args.coated,
+        )
     replace = args.force or args.resume
     text = f"source: {args.file}\n{post.summary()}\n"
     post.save_params(out / "params.json", overwrite=replace)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .._optional import require
 from ..fileio import atomic_write_bytes, atomic_write_text
 from .chain import default_m_min, roughness_ladder
 from .layout import cube_texel_solid_angles
@@ -116,8 +117,7 @@ def plot_convergence(
     rows: list[dict[str, Any]], path: str | os.PathLike, *, force: bool = False, target: float | None = 0.01
 ) -> Path:
     """Two log-log panels, error vs samples per texel and error vs seconds, one line per method and m."""
-    import matplotlib
-
+    matplotlib = require("matplotlib", "plot_convergence")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._optional import require
 from ..errors import BRDFFitError
 from ..fileio import atomic_write_bytes, read_input_bytes, require_file
 from .layout import cube_to_strip, equirect_to_cube, strip_to_cube
@@ -174,13 +175,7 @@ def exr_available() -> bool:
 
 
 def _openexr(path):
-    try:
-        import OpenEXR
-    except ImportError:
-        raise BRDFFitError(
-            f"{path}: reading/writing OpenEXR needs the OpenEXR package (pip install OpenEXR)"
-        ) from None
-    return OpenEXR
+    return require("OpenEXR", f"{path}: reading or writing OpenEXR")
 
 
 def read_exr(path: str | os.PathLike) -> np.ndarray:

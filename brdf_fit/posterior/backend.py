@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .._optional import require
 from ..errors import BRDFFitError
 
 __all__ = [
@@ -38,11 +39,7 @@ FLUSH_EVERY = 100
 
 
 def _h5py():
-    try:
-        import h5py
-    except ImportError:  # pragma: no cover - depends on the installation
-        raise BRDFFitError("saving chains needs h5py: pip install 'brdf-fit[posterior]'") from None
-    return h5py
+    return require("h5py", "saving chains (backend_path, brdf-fit posterior)")
 
 
 class _Borrowed:

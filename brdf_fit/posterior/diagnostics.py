@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from .._optional import require
 from ..diagnostics import FitWarning
 
 __all__ = [
@@ -56,11 +57,7 @@ ACCEPTANCE_LOW = 0.15
 
 
 def _arviz():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # ArviZ announces its 1.0 refactor on import
-        import arviz
-
-    return arviz
+    return require("arviz", "the posterior's diagnostics")  # silences ArviZ's 1.0 announcement
 
 
 def integrated_time(chain: np.ndarray) -> np.ndarray:

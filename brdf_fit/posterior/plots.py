@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .._optional import require
 from ..fileio import atomic_write_bytes
 
 __all__ = ["corner_plot", "save_figure", "trace_plot"]
@@ -31,15 +32,10 @@ LEVELS = (1 - np.exp(-0.5), 1 - np.exp(-2.0))
 
 
 def _figure(width: float, height: float):
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError:  # pragma: no cover - depends on the installation
-        from ..errors import BRDFFitError
+    require("matplotlib", "the posterior's plots")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-        raise BRDFFitError(
-            "matplotlib is not installed: pip install 'brdf-fit[plot]' for the plots"
-        ) from None
     fig = Figure(figsize=(width, height), dpi=100)
     FigureCanvasAgg(fig)
     return fig

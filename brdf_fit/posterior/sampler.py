@@ -33,6 +33,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from .._optional import require
 from ..diagnostics import FitWarning
 from ..errors import BRDFFitError
 from ..inputs import prepare_table
@@ -150,10 +151,8 @@ def posterior(
         an existing backend file without ``resume`` / ``force``, a fit_result for another table.
     """
     t_start = time.perf_counter()
-    try:
-        import emcee
-    except ImportError:  # pragma: no cover - depends on the installation
-        raise BRDFFitError("posterior() needs emcee and arviz: pip install 'brdf-fit[posterior]'") from None
+    emcee = require("emcee", "posterior()")
+    require("arviz", "posterior()")  # the diagnostics, after sampling: checked before it
     if not isinstance(nsteps, int | np.integer) or isinstance(nsteps, bool) or nsteps < 1:
         raise BRDFFitError(f"posterior: nsteps = {nsteps!r} must be a positive integer")
     if backend_path is not None and Path(backend_path).exists() and not (resume or force):

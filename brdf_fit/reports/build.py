@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from .._optional import require
 from ..errors import BRDFFitError
 from ..fileio import atomic_write_bytes, atomic_write_text, check_writable
 from .data import load_report_table, table_name
@@ -121,6 +122,7 @@ def build_report(
     from ..solvers import SOLVERS
     from . import stability
 
+    require("matplotlib", "build_report (brdf-fit report)")  # the figures, checked before the fits
     out = Path(out_dir)
     _check_out(out, force)
     say = progress or (lambda _s: None)
