@@ -137,9 +137,12 @@ def test_demo_recovers_the_truth(tmp_path, capsys):
     assert doc["source"]["true_params"]["m"] == 0.13 and abs(float(params.m) - 0.13) < 0.01
 
 
-def test_demo_takes_every_fit_flag(capsys):
+def test_demo_takes_every_fit_flag(tmp_path, capsys):
     # --max-steps is one of the shared fit flags; the demo once parsed it and then ignored it.
-    assert main(["demo", "--max-steps", "1", "--n-starts", "1", "--fix", "n=1.5"]) == 1
+    argv = ["demo", "--max-steps", "1", "--n-starts", "1", "--fix", "n=1.5", "--out", str(tmp_path)]
+    assert main(argv) == 1
+    # a fit that did not converge goes where brdf-fit fit puts it, not into params.json
+    assert (tmp_path / "params.failed.json").exists() and not (tmp_path / "params.json").exists()
     captured = capsys.readouterr()
     assert "status max_steps" in captured.out and "max_steps = 1 steps" in captured.err
     assert re.search(r"^  n +1\.5 +fixed", captured.out, re.M)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .fit import add_fit_arguments, fit_options, setup_jax
+from .fit import add_fit_arguments, fit_options, save_result, setup_jax
 
 #: The demo material: a glossy blue paint, close to the Cornell "Krylon Blue" fit.
 DEMO_TRUTH = {"m": 0.13, "n": 1.5, "kd": [0.03, 0.06, 0.24], "ks": [0.72, 0.73, 0.81]}
@@ -30,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="fit a built-in synthetic measurement and compare with the true parameters",
         description=(
             "Make a synthetic gonioreflectometer measurement (Cornell PCG geometry, a glossy blue "
-            "paint with known m, n, kd, ks, 2%% log-normal noise), fit it as 'brdf-fit fit' would, "
+            "paint with known m, n, kd, ks, 2% log-normal noise), fit it as 'brdf-fit fit' would, "
             "and show the recovered parameters against the truth with standard errors."
         ),
     )
@@ -72,7 +72,6 @@ def run(args: argparse.Namespace) -> int:
     setup_jax()
     from ..errors import BRDFFitError
     from ..fit import fit
-    from ..params_io import save_params
 
     if not (0 <= args.noise < 1):
         raise BRDFFitError(f"--noise {args.noise}: expected a fraction in [0, 1)")
@@ -96,19 +95,12 @@ def run(args: argparse.Namespace) -> int:
         within = int(np.sum((z <= 3) & fitted))
         print(f"{within} of {int(fitted.sum())} fitted parameters lie within 3 standard errors of the truth")
     if args.out is not None and result.params is not None:
-        doc = result.to_dict()
-        from .fit import PARAM_KEYS
-
-        extra = {k: v for k, v in doc.items() if k not in PARAM_KEYS}
-        extra["source"] = {
+        source = {
             "synthetic": "brdf-fit demo",
             "true_params": DEMO_TRUTH,
             "noise": table.metadata.get("noise"),
         }
-        path = save_params(
-            args.out / "params.json", result.params, list(result.channels), overwrite=args.force, **extra
-        )
-        print(f"wrote {path}")
+        print(f"wrote {save_result(result, args.out / 'params.json', force=args.force, source=source)}")
     print(f"done in {time.perf_counter() - t0:.1f} s (status {result.status})")
     if not result.ok:
         print(f"brdf-fit demo: the fit did not converge ({result.status}): {result.message}", file=sys.stderr)

@@ -223,6 +223,20 @@ def provenance(path: Path, table: Any, raw: Any) -> dict[str, Any]:
     }
 
 
+def save_result(result: Any, target: Path, *, force: bool, **extra: Any) -> Path:
+    """Write a fit's params.json to ``target``, or, when the fit did not converge, to
+    ``params.failed.json`` beside it: kept for inspection, under a name no exporter takes for a
+    result, and replaced by the next failed run (it is this program's own diagnostic output)."""
+    from ..params_io import save_params
+
+    out_path = target if result.ok else target.with_name("params.failed.json")
+    doc = {k: v for k, v in result.to_dict().items() if k not in PARAM_KEYS}
+    save_params(
+        out_path, result.params, list(result.channels), overwrite=force or not result.ok, **doc, **extra
+    )
+    return out_path
+
+
 def run(args: argparse.Namespace) -> int:
     setup_jax()
     import data_loaders
@@ -230,7 +244,6 @@ def run(args: argparse.Namespace) -> int:
     from .. import __version__
     from ..fileio import check_writable
     from ..fit import fit
-    from ..params_io import save_params
 
     options = fit_options(args)  # parses --fix, so that its errors come before any work
     targets = output_paths(list(args.files), args.out)
@@ -249,17 +262,12 @@ def run(args: argparse.Namespace) -> int:
             failed.append((path, result))
             print(f"brdf-fit fit: {path}: fit failed ({result.status}): {result.message}", file=sys.stderr)
             continue
-        # a failed fit is kept for inspection, under a name that no exporter picks up as a result
-        out_path = target if result.ok else target.with_name("params.failed.json")
-        extra = {k: v for k, v in result.to_dict().items() if k not in PARAM_KEYS}
-        extra["source"] = provenance(path, table, raw)
-        extra["created_by"] = {"program": "brdf-fit fit", "version": __version__, "argv": sys.argv[1:]}
-        save_params(
-            out_path,
-            result.params,
-            list(result.channels),
-            overwrite=True if not result.ok else args.force,
-            **extra,
+        out_path = save_result(
+            result,
+            target,
+            force=args.force,
+            source=provenance(path, table, raw),
+            created_by={"program": "brdf-fit fit", "version": __version__, "argv": sys.argv[1:]},
         )
         if not args.quiet:
             print(f"wrote {out_path} ({time.perf_counter() - t0:.2f} s)")
