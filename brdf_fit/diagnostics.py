@@ -154,8 +154,15 @@ def gauss_newton_stats(
     )
 
 
-def _fmt_names(names: list[str]) -> str:
-    return ", ".join(names)
+#: How many names a warning lists before it says how many more there are (spectral fits have
+#: 31+ channels, hence hundreds of correlated pairs: the whole list is in ``result.correlation``).
+MAX_LISTED = 8
+
+
+def _fmt_names(names: list[str], most: int = MAX_LISTED) -> str:
+    if len(names) <= most:
+        return ", ".join(names)
+    return f"{', '.join(names[:most])} and {len(names) - most} more"
 
 
 def identifiability_warnings(
@@ -237,12 +244,13 @@ def identifiability_warnings(
                 continue  # n-ks: reported above
             rel = [stats.stderr[k] / max(abs(theta[k]), 1e-300) for k in (i, j)]
             if abs(corr[i, j]) > HIGH_CORRELATION and max(rel) > 0.05:
-                pairs.append(f"{names[i]}~{names[j]} ({corr[i, j]:+.3f})")
+                pairs.append((-abs(corr[i, j]), f"{names[i]}~{names[j]} ({corr[i, j]:+.3f})"))
     if pairs:
+        listed = [text for _, text in sorted(pairs)]  # the strongest first
         out.append(
             FitWarning(
                 "high_correlation",
-                f"strongly correlated parameters: {_fmt_names(pairs)}; their standard errors are "
+                f"strongly correlated parameters: {_fmt_names(listed)}; their standard errors are "
                 "large and their individual values uncertain",
             )
         )

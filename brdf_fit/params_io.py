@@ -21,7 +21,15 @@ from .errors import BRDFFitError
 from .fileio import atomic_write_text, read_input_text
 from .models import FRESNEL_FORMS, GEOMETRY_FORMS, CookTorrance
 
-__all__ = ["CONVENTION", "SCHEMA_VERSION", "json_default", "load_params", "params_to_dict", "save_params"]
+__all__ = [
+    "CONVENTION",
+    "SCHEMA_VERSION",
+    "json_default",
+    "load_params",
+    "params_to_dict",
+    "save_params",
+    "unconverged_note",
+]
 
 SCHEMA_VERSION = 1
 CONVENTION = (
@@ -76,6 +84,15 @@ def json_default(x: Any) -> Any:
     if hasattr(x, "__array__"):
         return np.asarray(x).tolist()
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def unconverged_note(path: str | os.PathLike, doc: dict[str, Any]) -> str | None:
+    """A sentence for a params.json written by a fit that did not converge (``brdf-fit fit``
+    names those params.failed.json); ``None`` for a converged fit or a file without a status."""
+    status = doc.get("status")
+    if status is None or status == "converged":
+        return None
+    return f"{path}: written by a fit that did not converge (status {status}): {doc.get('message', '')}"
 
 
 def load_params(path: str | os.PathLike) -> tuple[CookTorrance, dict[str, Any]]:

@@ -88,3 +88,26 @@ def test_a_refused_posterior_run_leaves_no_folder(tmp_path, capsys):
     assert main(["posterior", str(path), "--walkers", "4", "--steps", "10", "--out", str(out)]) == 2
     assert "walkers" in capsys.readouterr().err
     assert not out.exists()
+
+
+ENVMAP_SMALL = "--env-size 8 --levels 2 --samples 8 --irradiance-size 4 --check-texels 4 --format hdr".split()
+NORMALMAP_SMALL = "--size 8 --no-compare --format hdr".split()
+
+
+@pytest.mark.parametrize("status", ["converged", "max_steps"])
+def test_parameters_of_a_fit_that_did_not_converge_are_used_with_a_warning(tmp_path, capsys, status):
+    params = bf.CookTorrance(m=0.3, kd=[0.5, 0.4, 0.3], ks=0.2, n=1.5)
+    message = f"{status}: what the fit said"
+    path = save_params(tmp_path / "params.json", params, ["R", "G", "B"], status=status, message=message)
+    commands = {
+        "export": ["export", str(path), "--scene", "studio", "--target", "json", "--no-env-maps"],
+        "envmap": ["envmap", str(path), *ENVMAP_SMALL],
+        "normalmap": ["normalmap", "procedural:v-groove", "--params", str(path), *NORMALMAP_SMALL],
+    }
+    for name, argv in commands.items():
+        assert main([*argv, "--out", str(tmp_path / name)]) == 0, name
+        err = capsys.readouterr().err
+        warned = f"brdf-fit {name}: warning: {path}: written by a fit that did not converge" in err
+        assert warned == (status != "converged"), (name, err)
+        if warned:
+            assert "(status max_steps): max_steps: what the fit said" in err

@@ -135,3 +135,45 @@ def test_bad_input_raises_brdf_fit_error_naming_the_problem(glossy, cornell):
     below = BRDFTable(wi=grazing, wo=cornell[1][:5], values=np.ones(5), channels=["Y"])
     with pytest.raises(BRDFFitError, match="above the horizon"):
         fit(below)
+
+
+def test_a_warning_about_many_correlated_pairs_lists_the_strongest_and_counts_the_rest():
+    from brdf_fit.diagnostics import MAX_LISTED, GaussNewtonStats, identifiability_warnings
+
+    c = 31  # a spectral fit: 2 + 2 * 31 parameters, all kd nearly collinear
+    p = 2 + 2 * c
+    corr = np.eye(p)
+    kd = np.arange(2, 2 + c)
+    for a in kd:
+        for b in kd:
+            if a != b:
+                corr[a, b] = 0.995 + 0.004 * ((a == 2 and b == 3) or (a == 3 and b == 2))
+    theta = np.full(p, 0.5)
+    theta[1] = 1.5
+    stats = GaussNewtonStats(
+        covariance=corr,
+        correlation=corr,
+        stderr=np.full(p, 0.1),  # 20% relative: uncertain
+        condition_number=1e6,
+        identified=np.ones(p, bool),
+        dof=1000,
+        s2=1.0,
+    )
+    names = ["m", "n", *(f"kd[{k}]" for k in range(c)), *(f"ks[{k}]" for k in range(c))]
+    (w,) = identifiability_warnings(
+        theta=theta,
+        names=names,
+        n_channels=c,
+        free=np.ones(p, bool),
+        bound=np.zeros(p, bool),
+        stats=stats,
+        fresnel="none",
+        specular_share=0.5,
+        lobe_samples=10,
+        max_theta_d_deg=70.0,
+    )
+    n_pairs = c * (c - 1) // 2
+    assert w.code == "high_correlation"
+    assert w.message.startswith("strongly correlated parameters: kd[0]~kd[1] (+0.999), ")  # strongest first
+    assert f"and {n_pairs - MAX_LISTED} more;" in w.message
+    assert len(w.message) < 400

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BRDFFitError
-from ._args import positive_int
+from ._args import positive_int, warn_unconverged
 
 METHODS = ("brute", "uniform", "importance", "filtered")
 
@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
     from ..params_io import load_params
 
     params, doc = load_params(args.params)
+    warn_unconverged("envmap", args.params, doc)
     if not np.isfinite(args.m_max) or args.m_max <= 0:
         raise BRDFFitError(f"--m-max must be a positive number, got {args.m_max}")
     if args.out.exists() and not args.out.is_dir():

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ._args import warn_unconverged
+
 TARGET_CHOICES = ("glsl", "hlsl", "brdf-explorer", "mitsuba", "gltf", "json")
 
 
@@ -64,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     # Fitted values are kept in float64 end to end: the shaders' literals have 9 digits.
     with jax.enable_x64(True):
         params, doc = load_params(args.params)
+        warn_unconverged("export", args.params, doc)
         scene = _scene(args.scene)
         p = plan(params, scene, info=doc, source=args.params.name)
         written = write_export(

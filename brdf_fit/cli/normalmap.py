@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from ..errors import BRDFFitError
+from ._args import warn_unconverged
 
 PROCEDURAL = ("bumps", "noise", "v-groove")
 
@@ -69,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
     if args.params is not None:
         from ..params_io import load_params
 
-        params, _ = load_params(args.params)
+        params, doc = load_params(args.params)
+        warn_unconverged("normalmap", args.params, doc)
         if args.m is not None:
             raise BRDFFitError("give either --params or --m, not both")
         m = float(params.m)
