@@ -10,8 +10,8 @@ The pipeline (one table):
    solver (:mod:`brdf_fit.solvers`);
 4. an active set for the bounds ``kd, ks >= 0``: a parameter the data push below 0 is held at 0,
    and released again if the gradient there points inwards (KKT conditions), then re-solved;
-5. the Gauss-Newton covariance, conditioning and named warnings (:mod:`brdf_fit.diagnostics`),
-   and a status that says whether the answer can be used.
+5. the covariance (robust sandwich or Gauss-Newton), conditioning and named warnings
+   (:mod:`brdf_fit.diagnostics`), and a status that says whether the answer can be used.
 """
 
 from __future__ import annotations
@@ -262,6 +262,7 @@ def fit(
         model_values=diag["f"],
         metrics=metrics,
         covariance=stats.covariance,
+        covariance_kind=covariance,
         correlation=stats.correlation,
         stderr_vector=stats.stderr,
         condition_number=stats.condition_number,

@@ -81,8 +81,12 @@ class FitResult:
         ``rms_loss``, ``relative_rms`` (``|f - y| / |y|``), ``log_rms`` (RMS of
         ``ln(1 + f cos) - ln(1 + y cos)``, DESIGN.md's "numbers to beat") and ``rms`` (1/sr).
     covariance, correlation : array (P, P)
-        Gauss-Newton covariance of ``theta = [m, n, kd.., ks..]`` (constrained space); 0 for held
-        parameters, inf / NaN for free ones the data do not determine.
+        Asymptotic covariance of ``theta = [m, n, kd.., ks..]`` (constrained space) from the
+        Jacobian at the solution, of the kind ``covariance_kind`` names; 0 for held parameters,
+        inf / NaN for free ones the data do not determine.
+    covariance_kind : {"robust", "gauss-newton"}
+        ``fit(covariance=...)``: the sandwich estimator (the default) or ``s^2 (J^T J)^-1``
+        (:mod:`brdf_fit.diagnostics`).
     stderr_vector : array (P,)
         ``sqrt(diag(covariance))``; see :attr:`stderr` for the named form.
     condition_number : float
@@ -120,6 +124,7 @@ class FitResult:
     starts: tuple[dict[str, Any], ...] = ()
     active_set_rounds: int = 0
     n_samples: int = 0
+    covariance_kind: str = "robust"
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -152,6 +157,7 @@ class FitResult:
                 "solver": self.solver,
                 "status": self.status,
                 "message": self.message,
+                "covariance": self.covariance_kind,
                 "stderr": {
                     "m": _finite_or_none(s["m"]),
                     "n": _finite_or_none(s["n"]),

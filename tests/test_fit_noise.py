@@ -60,3 +60,22 @@ def test_log_loss_with_the_gauss_newton_covariance_is_over_confident(cases):
     # documents why "robust" is the default: the same fits, the textbook errors
     z = z_scores(cases, covariance="gauss-newton")
     assert np.mean(z <= 3) < 0.85
+
+
+@pytest.mark.parametrize("kind", ["robust", "gauss-newton"])
+def test_the_result_and_params_json_say_which_covariance_they_carry(cases, kind):
+    from brdf_fit.posterior.laplace import laplace_from_fit
+
+    r = fit(cases[0][1], covariance=kind)
+    assert r.covariance_kind == kind and r.to_dict()["covariance"] == kind
+    lap = laplace_from_fit(
+        r,
+        ["m", "n", "kd[Y]", "ks[Y]"],
+        np.arange(4),
+        np.array([0.02]),
+        np.array([1439]),
+        matched=False,
+        noise_kind="lognormal",
+    )
+    assert ("Gauss-Newton covariance" in lap.source) == (kind == "gauss-newton")
+    assert ("robust (sandwich) covariance" in lap.source) == (kind == "robust")

@@ -3,9 +3,10 @@
 The Laplace approximation replaces the posterior by a Gaussian at its mode with the inverse
 negative Hessian as covariance. Two are offered:
 
-- :func:`laplace_from_fit`: the least-squares fit's Gauss-Newton covariance ``s^2 (J^T J)^-1``
-  (:mod:`brdf_fit.diagnostics`), the answer a user has for free after ``fit()``. When
-  :func:`brdf_fit.posterior` runs the fit itself it uses weights that make the least-squares
+- :func:`laplace_from_fit`: the least-squares fit's covariance (:mod:`brdf_fit.diagnostics`; a
+  user's ``fit()`` gives the robust sandwich by default), the answer a user has for free after
+  ``fit()``. When :func:`brdf_fit.posterior` runs the fit itself it asks for the Gauss-Newton
+  ``s^2 (J^T J)^-1`` and uses weights that make the least-squares
   residual the likelihood's standardised residual to first order, so this *is* the Laplace
   approximation of that likelihood with flat priors (the noise scale gets ``s / sqrt(2 M)``).
   A fit with another loss approximates another objective; the comparison then says so.
@@ -94,6 +95,9 @@ class LaplaceApproximation:
         }
 
 
+_COVARIANCE_NAMES = {"robust": "robust (sandwich)", "gauss-newton": "Gauss-Newton"}
+
+
 def laplace_from_fit(
     fit_result: Any,
     names: list[str],
@@ -104,7 +108,8 @@ def laplace_from_fit(
     matched: bool,
     noise_kind: str,
 ) -> LaplaceApproximation:
-    """The Gaussian of the fit: ``theta`` and the Gauss-Newton covariance of the sampled entries.
+    """The Gaussian of the fit: ``theta`` and the fit's covariance (robust or Gauss-Newton, as it was
+    asked for) of the sampled entries.
 
     ``scale_hat`` (S,) are maximum-likelihood noise scales at the fit, with ``scale_counts`` (S,)
     the number of values M behind each; the approximation uses ``s sqrt(M / (M - k))`` for k fitted
@@ -150,7 +155,8 @@ def laplace_from_fit(
         names=tuple(names),
         mean=mean,
         cov=cov,
-        source=f"least-squares fit (Gauss-Newton covariance, loss '{fit_result.loss}')",
+        source=f"least-squares fit ({_COVARIANCE_NAMES[fit_result.covariance_kind]} covariance, "
+        f"loss '{fit_result.loss}')",
         notes=tuple(notes),
     )
 
