@@ -4,9 +4,9 @@
 ``f(wi, wo) -> (N, C)``) and imports only numpy; colour-science is imported when a spectrum is
 converted (:mod:`data_loaders.spectral`).
 
->>> table = data_loaders.load("krylon_blue.astm")   # format detected from the content
->>> print(table.summary())
->>> y = data_loaders.spectral.to_y(table)            # CIE 1931 2 deg, D65
+>>> table = data_loaders.load("cornell-pcg/krylon_blue.astm")  # format from the content  # doctest: +SKIP
+>>> print(table.summary())  # doctest: +SKIP
+>>> y = data_loaders.spectral.to_y(table)  # CIE 1931 2 deg, D65  # doctest: +SKIP
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 >>> from brdf_fit.export import load_scene, plan, export_files     # doctest: +SKIP
 >>> p = plan(params, load_scene("scene.toml"), info=doc)            # doctest: +SKIP
 >>> print(p)                                                        # doctest: +SKIP
->>> files = export_files(p, "glsl")   # {"brdf.glsl": ..., "material.frag": ..., "plan.json": ...}
+>>> files = export_files(p, "glsl")  # {"brdf.glsl": ..., "plan.json": ...}   # doctest: +SKIP
 
 Targets (:data:`TARGETS`): ``glsl`` (:mod:`.glsl`), ``hlsl`` (:mod:`.hlsl`), ``brdf-explorer``
 (:mod:`.brdf_explorer`), ``mitsuba`` (:mod:`.mitsuba`), ``gltf`` (:mod:`.gltf`), ``json``

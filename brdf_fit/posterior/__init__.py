@@ -1,8 +1,8 @@
 """Posterior uncertainty of Cook-Torrance fits: emcee sampling, priors, diagnostics, plots.
 
->>> post = brdf_fit.posterior(table)              # fits first, then samples (this package is callable)
->>> print(post.summary())                         # quantiles, correlations, diagnostics, Laplace vs MCMC
->>> post.corner("corner.png"); post.save_params("params.json")
+>>> post = brdf_fit.posterior(table)   # fits first, then samples (the package is callable)  # doctest: +SKIP
+>>> print(post.summary())  # quantiles, correlations, diagnostics, Laplace vs MCMC  # doctest: +SKIP
+>>> post.corner("corner.png"); post.save_params("params.json")  # doctest: +SKIP
 
 Modules, one idea each: :mod:`.priors` (the priors, in one place), :mod:`.space` (the sampling
 space and its Jacobian), :mod:`.noise` (noise models), :mod:`.likelihood` (the jitted

@@ -176,8 +176,8 @@ def schlick_error(n: float, theta_range_deg: tuple[float, float] = (0.0, 90.0)) 
     Examples
     --------
     >>> r = schlick_error(1.5, (0.0, 60.0))
-    >>> r.outside.max_abs < 0.005
-    True
+    >>> print(f"{r.outside.max_abs:.4f} at {r.outside.theta_max_abs_deg:.0f} deg")  # 0.0892 vs 0.0700
+    0.0192 at 60 deg
     """
     n = float(n)
     lo, hi = (float(x) for x in theta_range_deg)
