@@ -112,7 +112,8 @@ def test_a_failed_fit_exits_one_and_says_why(tmp_path, capsys):
         (["fit", "no-such-file.astm"], "no-such-file.astm"),
         (["fit", "{rgb}", "--fix", "n"], "expected NAME=VALUE"),
         (["fit", "{rgb}", "--fix", "q=1"], "cannot fix 'q'"),
-        (["fit", "{rgb}", "--channels", "Y"], "only a spectral file"),
+        (["fit", "{rgb}", "--channels", "Y"], "channels Y: only a spectral table can be converted"),
+        (["fit", "{rgb}", "--channels", "spectral"], "not a spectrum"),
     ],
 )
 def test_bad_input_is_one_clear_line(rgb_file, tmp_path, capsys, argv, message):

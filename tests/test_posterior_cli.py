@@ -51,7 +51,7 @@ def test_posterior_cli_writes_outputs_refuses_overwrite_and_resumes(table_file, 
     [
         (["--fix", "n"], "--fix 'n': expected NAME=VALUE"),
         (["--fix", "q=1"], "cannot fix 'q'"),
-        (["--color", "Y"], "--color Y: the table's channels ['Y'] are not wavelengths"),
+        (["--color", "rgb"], "channels rgb: only a spectral table can be converted; this one has channels Y"),
         (["--walkers", "4"], "nwalkers = 4 is too few"),
         (["--resume", "--force"], "--resume and --force exclude each other"),
     ],

@@ -6,7 +6,35 @@ import argparse
 import sys
 from typing import Any
 
-__all__ = ["positive_int", "warn_unconverged"]
+__all__ = ["add_channels_argument", "positive_int", "warn_unconverged"]
+
+
+def _channels(text: str) -> str:
+    from ..channels import canonical_channels
+    from ..errors import BRDFFitError
+
+    try:
+        return canonical_channels(text)
+    except BRDFFitError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def add_channels_argument(p: argparse.ArgumentParser, auto: str) -> None:
+    """``--channels`` (also spelt ``--color`` and ``--colour``) with the choices of
+    :mod:`brdf_fit.channels`; ``auto`` says what auto means for a spectral file here."""
+    from ..channels import CHANNEL_CHOICES
+
+    p.add_argument(
+        "--channels",
+        "--color",
+        "--colour",
+        dest="channels",
+        type=_channels,
+        default="auto",
+        metavar="{" + ",".join(CHANNEL_CHOICES) + "}",
+        help=f"colour channels (default auto: {auto} for a spectral file, else the file's own); asis keeps "
+        "the file's, rgb is linear sRGB, Y luminance, XYZ CIE XYZ (CIE 1931 2 deg, D65)",
+    )
 
 
 def warn_unconverged(command: str, path: Any, doc: dict[str, Any]) -> None:

@@ -18,10 +18,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..channels import choose_channels
 from ..errors import BRDFFitError
-from ._args import positive_int
+from ._args import add_channels_argument, positive_int
 
-CHANNEL_CHOICES = ("auto", "rgb", "Y", "XYZ", "spectral", "asis")
 #: Keys of params.json that save_params writes from the parameters themselves.
 PARAM_KEYS = (
     "schema_version",
@@ -135,13 +135,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("files", nargs="+", type=Path, metavar="FILE", help="BRDF files")
     add_fit_arguments(p)
-    p.add_argument(
-        "--channels",
-        choices=CHANNEL_CHOICES,
-        default="auto",
-        help="colour channels to fit: auto (linear sRGB for spectral files, else as in the file), "
-        "rgb, Y, XYZ, spectral, asis",
-    )
+    add_channels_argument(p, auto="linear sRGB")
     p.add_argument("--out", type=Path, default=Path("."), help="output folder (default: the current one)")
     p.add_argument("--force", action="store_true", help="replace existing params.json files")
     p.add_argument("--quiet", action="store_true", help="print only errors")
@@ -174,25 +168,6 @@ def sha256_of(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-def choose_channels(table: Any, choice: str) -> Any:
-    """The table in the channels asked for (see the module docstring)."""
-    spectral = table.wavelengths is not None if hasattr(table, "wavelengths") else False
-    if choice in ("asis", "spectral") or (choice == "auto" and not spectral):
-        if choice == "spectral" and not spectral:
-            raise BRDFFitError(
-                f"--channels spectral: the file has channels {list(table.channels)}, not a spectrum"
-            )
-        return table
-    if not spectral:
-        raise BRDFFitError(
-            f"--channels {choice}: only a spectral file can be converted; this one has channels "
-            f"{', '.join(table.channels)} (use --channels asis)"
-        )
-    from data_loaders.spectral import convert
-
-    return convert(table, "rgb" if choice == "auto" else choice)
 
 
 def output_paths(files: list[Path], out: Path) -> list[Path]:
@@ -253,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     for path, target in zip(args.files, targets, strict=True):
         t0 = time.perf_counter()
         raw = data_loaders.load(path)
-        table = choose_channels(raw, args.channels)
+        table = choose_channels(raw, args.channels, auto="rgb")
         result = fit(table, **options, progress=not args.quiet)
         if not args.quiet:
             print(f"{path}: {result.n_samples} samples, channels {', '.join(result.channels)}")

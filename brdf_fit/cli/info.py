@@ -6,6 +6,9 @@ import argparse
 import json
 from pathlib import Path
 
+from ..channels import choose_channels
+from ._args import add_channels_argument
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -21,13 +24,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--format", choices=["npz", "merl", "astm", "pbrt", "csv"], help="force a reader (default: detect)"
     )
-    p.add_argument(
-        "--colour",
-        choices=["spectral", "Y", "XYZ", "sRGB"],
-        default="spectral",
-        help="convert a spectral table first (linear sRGB, CIE XYZ or luminance Y; needs colour-science)",
-    )
-    p.add_argument("--illuminant", default="D65", help="illuminant for --colour (default D65)")
+    add_channels_argument(p, auto="the spectrum as it is")
+    p.add_argument("--illuminant", default="D65", help="illuminant of a conversion (default D65)")
     p.add_argument("--json", action="store_true", help="print the metadata as JSON after the summary")
     p.set_defaults(func=run)
 
@@ -36,10 +34,7 @@ def run(args: argparse.Namespace) -> int:
     import data_loaders
 
     table = data_loaders.load(args.file, format=args.format)
-    if args.colour != "spectral":
-        from data_loaders.spectral import convert
-
-        table = convert(table, args.colour, illuminant=args.illuminant)
+    table = choose_channels(table, args.channels, auto="asis", illuminant=args.illuminant)
     print(table.summary())
     if args.json:
         print(json.dumps(table.metadata, indent=2))

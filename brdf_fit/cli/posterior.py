@@ -12,13 +12,13 @@ import sys
 from pathlib import Path
 
 from .._optional import require
+from ..channels import choose_channels
 from ..errors import BRDFFitError
 from ..fileio import atomic_write_text, output_folder
-from ._args import positive_int
+from ._args import add_channels_argument, positive_int
 from .fit import parse_fix
 
 OUTPUTS = ("params.json", "corner.png", "trace.png", "posterior.txt", "chain.h5")
-COLOR_CHOICES = ("auto", "none", "Y", "rgb")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -47,30 +47,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fix", action="append", default=[], metavar="NAME=VALUE", help="hold a parameter, e.g. --fix n=1.5"
     )
-    p.add_argument(
-        "--color",
-        choices=COLOR_CHOICES,
-        default="auto",
-        help="spectral input: 'auto' (default) and 'Y' sample luminance Y, 'rgb' linear sRGB, "
-        "'none' every band",
-    )
+    add_channels_argument(p, auto="luminance Y, 4 sampled parameters instead of 8")
     p.add_argument("--seed", type=int, default=0, help="random seed (the same seed gives the same chain)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary on stdout")
     p.set_defaults(func=run)
-
-
-def _convert(table, color: str):
-    """Spectral tables become luminance Y (auto, Y) or linear sRGB (rgb); others stay as they are."""
-    if color == "none" or table.wavelengths is None:
-        if color in ("Y", "rgb") and table.wavelengths is None:
-            raise BRDFFitError(
-                f"--color {color}: the table's channels {list(table.channels)[:5]} are not wavelengths; "
-                "use --color none"
-            )
-        return table
-    from data_loaders import spectral
-
-    return spectral.to_rgb(table) if color == "rgb" else spectral.to_y(table)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -90,11 +70,11 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise BRDFFitError(f"--out {out} exists and is not a directory")
     fixed = parse_fix(args.fix)
-    table = _convert(data_loaders.load(args.file), args.color)
+    table = choose_channels(data_loaders.load(args.file), args.channels, auto="Y")
     if table.n_channels > 3 and not args.quiet:
         print(
             f"note: {table.n_channels} channels give {2 + 3 * table.n_channels} sampled parameters; sampling "
-            "is slow at that size (--color Y or rgb samples a colour table)",
+            "is slow at that size (--channels Y or rgb samples a colour table)",
             file=sys.stderr,
         )
     require("matplotlib", "brdf-fit posterior (corner.png, trace.png)")  # before the sampling

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from ._args import add_channels_argument
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -25,12 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("report"), help="output folder (default: ./report)")
     p.add_argument("--force", action="store_true", help="replace an existing report in --out")
     p.add_argument("--quick", action="store_true", help="small analysis sections (a first look, or tests)")
-    p.add_argument(
-        "--channels",
-        choices=["auto", "rgb", "Y", "spectral"],
-        default="auto",
-        help="colour of spectral files: auto/rgb (linear sRGB), Y (luminance) or spectral (every band)",
-    )
+    add_channels_argument(p, auto="linear sRGB")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     p.set_defaults(func=run)
 

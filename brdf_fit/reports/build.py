@@ -108,8 +108,8 @@ def build_report(
         Replace existing report files; without it nothing is written if one exists.
     quick : bool
         Small versions of the analysis sections (see the module docstring).
-    channels : {"auto", "RGB", "Y", "spectral"}
-        Colour of spectral data (:func:`brdf_fit.reports.data.load_report_table`).
+    channels : {"auto", "asis", "rgb", "Y", "XYZ", "spectral"}
+        Colour channels (:mod:`brdf_fit.channels`; "auto": linear sRGB for spectral data).
     solver : str
         Solver of the main fit, the Fresnel comparison and the stability cases.
     sizes, solvers, stability_cases

@@ -12,24 +12,24 @@ import os
 from pathlib import Path
 from typing import Any
 
+from ..channels import CHANNEL_CHOICES, canonical_channels, choose_channels
 from ..errors import BRDFFitError
 from ..fileio import require_file
 
 __all__ = ["COLOURS", "load_report_table", "table_name"]
 
-#: Colour targets for spectral tables: linear sRGB (auto, RGB), luminance, or keep the spectrum.
-COLOURS = ("auto", "RGB", "Y", "spectral")
+#: Channel choices of the report (:mod:`brdf_fit.channels`; "auto": linear sRGB for a spectrum).
+COLOURS = CHANNEL_CHOICES
 
 
 def load_report_table(table_or_path: Any, colour: str = "auto") -> Any:
     """A ``data_loaders.BRDFTable`` from a path (any format ``data_loaders.load`` reads) or a table.
 
-    Spectral tables become ``colour`` (``"auto"``/``"RGB"``: linear sRGB, ``"Y"``: luminance);
-    ``"spectral"`` keeps them (slow fits: one kd and ks per band). Raises
-    :class:`~brdf_fit.errors.BRDFFitError` for a bad colour or a missing file.
+    ``colour`` is a choice of :mod:`brdf_fit.channels` (case-insensitive; ``"auto"`` makes a
+    spectrum linear sRGB, ``"Y"`` luminance; ``"spectral"`` keeps it: slow fits, one kd and ks per
+    band). Raises :class:`~brdf_fit.errors.BRDFFitError` for a bad colour or a missing file.
     """
-    if colour not in COLOURS:
-        raise BRDFFitError(f"colour must be one of {', '.join(COLOURS)}, got {colour!r}")
+    colour = canonical_channels(colour)
     if isinstance(table_or_path, (str, os.PathLike)):
         import data_loaders
 
@@ -41,11 +41,7 @@ def load_report_table(table_or_path: Any, colour: str = "auto") -> Any:
                 raise BRDFFitError(
                     f"expected a path or a data_loaders.BRDFTable, got {type(table).__name__} (no {attr!r})"
                 )
-    if colour != "spectral" and getattr(table, "wavelengths", None) is not None:
-        from data_loaders import spectral
-
-        table = spectral.to_y(table) if colour == "Y" else spectral.to_rgb(table)
-    return table
+    return choose_channels(table, colour, auto="rgb")
 
 
 def table_name(table: Any, fallback: str = "data") -> str:
