@@ -96,3 +96,23 @@ def test_eval_bad_csv_one_line_error(tmp_path, capsys, content, match):
 def test_eval_bad_model_value(capsys):
     assert main(["eval", "--m", "-0.1"]) == 2
     assert "m must be > 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("module", ["brdf_fit", "brdf_fit.cli"])
+def test_python_dash_m_runs_the_command(module):
+    r = subprocess.run(
+        [sys.executable, "-m", module, "--version"], capture_output=True, text=True, check=True
+    )
+    assert r.stdout.startswith("brdf-fit ")
+
+
+def test_a_reader_that_goes_away_is_not_a_traceback():
+    # brdf-fit eval | head -1, with the reader gone before the first write (the child is still
+    # importing jax when the pipe is closed), so that the write fails for certain.
+    p = subprocess.Popen(
+        [sys.executable, "-m", "brdf_fit", "eval"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err

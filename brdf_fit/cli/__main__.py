@@ -1,0 +1,7 @@
+"""``python -m brdf_fit.cli``: the same as the ``brdf-fit`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
