@@ -116,3 +116,28 @@ def test_a_reader_that_goes_away_is_not_a_traceback():
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == 141, err
     assert "Traceback" not in err and "BrokenPipeError" not in err
+
+
+def test_eval_of_a_params_json_equals_the_api(tmp_path):
+    from brdf_fit.params_io import save_params
+    from data_loaders.angles import directions_from_angles
+
+    p = bf.CookTorrance(m=0.17, kd=[0.05, 0.1, 0.3], ks=[0.3, 0.35, 0.4], n=1.7, coated=True)
+    path = save_params(tmp_path / "params.json", p, ["R", "G", "B"])
+    out = tmp_path / "f.csv"
+    assert main(["eval", "--params", str(path), "--out", str(out)]) == 0
+    with out.open() as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["theta_i", "phi_i", "theta_o", "phi_o", "f_R", "f_G", "f_B"]
+    a = np.array(rows[1:], dtype=float)
+    wi = directions_from_angles(a[:, 0], a[:, 1], degrees=True)
+    wo = directions_from_angles(a[:, 2], a[:, 3], degrees=True)
+    np.testing.assert_allclose(a[:, 4:], np.asarray(bf.evaluate(p, wi, wo)), rtol=1e-8, atol=1e-12)
+
+
+def test_eval_takes_params_or_model_flags_not_both(tmp_path, capsys):
+    from brdf_fit.params_io import save_params
+
+    path = save_params(tmp_path / "params.json", bf.CookTorrance(m=0.2, kd=0.1, ks=0.3, n=1.5), ["Y"])
+    assert main(["eval", "--params", str(path), "--m", "0.3", "--coated"]) == 2
+    assert "give either --params or the model flags, not both (--m, --coated)" in capsys.readouterr().err

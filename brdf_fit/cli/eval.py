@@ -8,11 +8,13 @@ import io
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..errors import BRDFFitError
 from ..fileio import read_input_text
+from ._args import warn_unconverged
 
 ANGLE_COLUMNS = ("theta_i", "phi_i", "theta_o", "phi_o")
 
@@ -22,12 +24,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "eval",
         help="evaluate a Cook-Torrance BRDF at directions from a CSV (or a built-in grid)",
         description=(
-            "Evaluate f(wi, wo) in 1/sr (no cosine factor) for the model given on the command "
-            "line. Directions come from a CSV with the header theta_i,phi_i,theta_o,phi_o in "
+            "Evaluate f(wi, wo) in 1/sr (no cosine factor), in float64, for the model given on the "
+            "command line (defaults: m 0.2, n 1.5, kd 0.5, ks 0.5, exact Fresnel) or in a params.json "
+            "(--params). Directions come from a CSV with the header theta_i,phi_i,theta_o,phi_o in "
             "degrees (theta from the normal, phi from +x; wi to the light, wo to the viewer), or "
             "from a built-in in-plane grid when --directions is not given."
         ),
     )
+    p.add_argument("--params", type=Path, help="params.json of a fit (instead of --m, --n, --kd, --ks, ...)")
     add_model_arguments(p)
     p.add_argument("--directions", type=Path, help="CSV of theta_i,phi_i,theta_o,phi_o (degrees)")
     p.add_argument("--out", type=Path, help="output CSV (default: standard output)")
@@ -37,12 +41,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def add_model_arguments(p: argparse.ArgumentParser) -> None:
     """The model flags shared by subcommands that take a model on the command line."""
-    p.add_argument("--m", type=float, default=0.2, help="Beckmann roughness (RMS slope), > 0")
-    p.add_argument("--n", type=float, default=1.5, help="relative index of refraction")
-    p.add_argument("--kd", type=_floats, default=[0.5], help="diffuse, one value or R,G,B,...")
-    p.add_argument("--ks", type=_floats, default=[0.5], help="specular, one value or R,G,B,...")
-    p.add_argument("--fresnel", choices=["exact", "schlick", "none"], default="exact")
-    p.add_argument("--coated", action="store_true", help="coated form (1-F) Kd + F Ks")
+    p.add_argument("--m", type=float, help="Beckmann roughness (RMS slope), > 0 (default 0.2)")
+    p.add_argument("--n", type=float, help="relative index of refraction (default 1.5)")
+    p.add_argument("--kd", type=_floats, help="diffuse, one value or R,G,B,... (default 0.5)")
+    p.add_argument("--ks", type=_floats, help="specular, one value or R,G,B,... (default 0.5)")
+    p.add_argument("--fresnel", choices=["exact", "schlick", "none"], help="default exact")
+    p.add_argument("--coated", action="store_true", default=None, help="coated form (1-F) Kd + F Ks")
 
 
 def _floats(text: str) -> list[float]:
@@ -55,13 +59,25 @@ def _floats(text: str) -> list[float]:
     return values
 
 
-def model_from_args(args: argparse.Namespace):
+MODEL_DEFAULTS = {"m": 0.2, "n": 1.5, "kd": [0.5], "ks": [0.5], "fresnel": "exact", "coated": False}
+
+
+def model_from_args(args: argparse.Namespace) -> tuple[Any, list[str] | None]:
+    """The model of ``--params`` or of the model flags, and its channel names (None: unnamed)."""
     from ..models import CookTorrance
 
+    given = [f"--{k}" for k in MODEL_DEFAULTS if getattr(args, k) is not None]
+    if getattr(args, "params", None) is not None:
+        if given:
+            raise BRDFFitError(f"give either --params or the model flags, not both ({', '.join(given)})")
+        from ..params_io import load_params
+
+        params, doc = load_params(args.params)
+        warn_unconverged("eval", args.params, doc)
+        return params, [str(c) for c in doc.get("channels", [])] or None
+    kw = {k: (v if getattr(args, k) is None else getattr(args, k)) for k, v in MODEL_DEFAULTS.items()}
     try:
-        return CookTorrance(
-            m=args.m, kd=args.kd, ks=args.ks, n=args.n, fresnel=args.fresnel, coated=args.coated
-        )
+        return CookTorrance(**kw), None
     except ValueError as e:
         raise BRDFFitError(str(e)) from None
 
@@ -120,13 +136,17 @@ def run(args: argparse.Namespace) -> int:
 
     from ..models import evaluate
 
-    params = model_from_args(args)
+    jax.config.update("jax_enable_x64", True)  # the CSV carries 9 digits
+    params, names = model_from_args(args)
     angles = read_angles_csv(args.directions) if args.directions else builtin_grid()
     wi = directions_from_angles(angles[:, 0], angles[:, 1], degrees=True)
     wo = directions_from_angles(angles[:, 2], angles[:, 3], degrees=True)
     values = np.asarray(jax.jit(evaluate)(params, wi, wo), dtype=float)
     c = params.n_channels
-    labels = ["f"] if c == 1 else (["f_R", "f_G", "f_B"] if c == 3 else [f"f_{k}" for k in range(c)])
+    if names is not None and len(names) == c:
+        labels = ["f"] if c == 1 and names == ["Y"] else [f"f_{k}" for k in names]
+    else:
+        labels = ["f"] if c == 1 else (["f_R", "f_G", "f_B"] if c == 3 else [f"f_{k}" for k in range(c)])
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow([*ANGLE_COLUMNS, *labels])
