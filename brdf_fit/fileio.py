@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from .errors import BRDFFitError
@@ -14,6 +15,7 @@ from .errors import BRDFFitError
 __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_outputs_free",
     "check_writable",
     "output_folder",
     "read_input_bytes",
@@ -74,31 +76,67 @@ def output_folder(path: str | os.PathLike) -> Iterator[Path]:
 
 
 def check_writable(path: str | os.PathLike, *, force: bool = False) -> Path:
-    """Refuse to replace an existing file unless ``force``; the message names the way out."""
+    """Check, before any work, that ``path`` can become an output file: refuse to replace an
+    existing file unless ``force`` (the message names the way out), and refuse what no ``force``
+    makes right -- a folder of that name, a file where a folder must be, a device or a pipe."""
     path = Path(path)
-    if path.exists() and not force:
+    target = path.resolve() if path.is_symlink() else path  # a link is written through
+    if target.is_dir():
+        raise BRDFFitError(f"{path} is a folder; expected a file name (remove it or choose another --out)")
+    if target.exists() and not target.is_file():
+        raise BRDFFitError(f"{path} is not a regular file (a device, pipe or socket); expected a file name")
+    ancestor = target.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if ancestor.exists() and not ancestor.is_dir():
+        raise BRDFFitError(f"{ancestor} is a file, not a folder; cannot write {path} inside it")
+    if target.exists() and not force:
         raise BRDFFitError(f"{path} exists; pass --force (force=True) to replace it")
     return path
+
+
+def check_outputs_free(folder: str | os.PathLike, patterns: Sequence[str], *, force: bool = False) -> None:
+    """Before any work: refuse when ``folder`` already holds a file a command would write (its
+    names matching ``patterns``, globs such as ``specular_mip*.exr``), unless ``force``; and refuse
+    a ``folder`` that is a file."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise BRDFFitError(f"--out {folder} exists and is not a folder")
+    if folder.is_dir():
+        for pattern in patterns:
+            for path in sorted(folder.glob(pattern)):
+                check_writable(path, force=force)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes, *, force: bool = False) -> Path:
     """Write ``data`` to a temporary file beside ``path`` and rename it into place.
 
-    A reader never sees a half-written file, and a failure leaves the old file untouched.
+    A reader never sees a half-written file, and a failure leaves the old file untouched. A
+    symbolic link is written through (its target is replaced, the link kept); a replaced file
+    keeps its permissions.
     """
     path = check_writable(path, force=force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    target = path.resolve() if path.is_symlink() else path
+    try:
+        mode = stat.S_IMODE(target.stat().st_mode)
+    except FileNotFoundError:  # a new file: the mode an ordinary open() gives (0666 & ~umask)
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    except OSError as e:
+        raise BRDFFitError(f"{path}: cannot write there ({e.strerror})") from None
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
-        # mkstemp makes the file 0600; give it the mode an ordinary open() would (0666 & ~umask).
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
+        os.chmod(tmp, mode)  # mkstemp makes the file 0600
+        os.replace(tmp, target)
+    except BaseException as e:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise BRDFFitError(f"{path}: cannot write ({e.strerror})") from None
         raise
     return path
 

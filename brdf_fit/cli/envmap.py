@@ -11,6 +11,9 @@ import numpy as np
 from ..errors import BRDFFitError
 from ._args import positive_int, warn_unconverged
 
+#: Stems of the images write_envmap_outputs writes (as .exr/.hdr, with .png previews).
+OUTPUT_STEMS = ("specular_mip", "specular_fitted", "irradiance")
+
 METHODS = ("brute", "uniform", "importance", "filtered")
 
 
@@ -94,17 +97,16 @@ def run(args: argparse.Namespace) -> int:
     from ..envmap.output import sh9_document, write_envmap_outputs
     from ..envmap.prefilter import Environment
     from ..envmap.sky import sky_cube
-    from ..fileio import check_writable
+    from ..fileio import check_outputs_free
     from ..params_io import load_params
 
     params, doc = load_params(args.params)
     warn_unconverged("envmap", args.params, doc)
     if not np.isfinite(args.m_max) or args.m_max <= 0:
         raise BRDFFitError(f"--m-max must be a positive number, got {args.m_max}")
-    if args.out.exists() and not args.out.is_dir():
-        raise BRDFFitError(f"--out {args.out} exists and is not a folder")
-    if (args.out / "envmap.json").exists():
-        check_writable(args.out / "envmap.json", force=args.force)
+    # all of write_envmap_outputs' names, before the pre-filter runs
+    outputs = ["envmap.json", "sh9.json", *(f"{k}*.{x}" for k in OUTPUT_STEMS for x in ("exr", "hdr", "png"))]
+    check_outputs_free(args.out, outputs, force=args.force)
     t0 = time.perf_counter()
     if args.env is None:
         faces = sky_cube(args.env_size or 128)

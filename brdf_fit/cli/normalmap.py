@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from ..errors import BRDFFitError
+from ..fileio import check_outputs_free
 from ._args import warn_unconverged
 
 PROCEDURAL = ("bumps", "noise", "v-groove")
@@ -81,8 +82,11 @@ def run(args: argparse.Namespace) -> int:
         raise BRDFFitError(
             f"base roughness m must be in (0, 1) (Blinn-Phong exponent 2/m^2 - 2 > 0), got {m}"
         )
-    if (args.out / "normalmap.json").exists() and not args.force:
-        raise BRDFFitError(f"{args.out / 'normalmap.json'} exists; pass --force to replace it")
+    patterns = [
+        "normalmap.json",
+        *(f"{k}_mip*.{x}" for k in ("roughness", "normal") for x in ("exr", "hdr", "png")),
+    ]
+    check_outputs_free(args.out, patterns, force=args.force)  # all of write_toksvig_mips' names
     t0 = time.perf_counter()
     normals = _load(args)
     mips = nm.toksvig_mips(normals, m=m)
