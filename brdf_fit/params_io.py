@@ -32,6 +32,8 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = 1
+#: Largest magnitude a parameter may have: a 32-bit float's, the precision of the exported shaders.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 CONVENTION = (
     "brdf-fit: f = Kd/pi + Ks F D G / (4 (n.wi)(n.wo)) [coated: (1-F) Kd/pi + ...], D normalised "
     "Beckmann exp(-tan^2/m^2)/(pi m^2 cos^4), G V-cavity, F at wo.h from the relative index n; "
@@ -117,23 +119,55 @@ def load_params(path: str | os.PathLike) -> tuple[CookTorrance, dict[str, Any]]:
             raise BRDFFitError(f"{path}: missing key {key!r} (is this a brdf-fit params.json?)")
     if d["model"] != "cook-torrance":
         raise BRDFFitError(f"{path}: model {d['model']!r} is not supported (expected 'cook-torrance')")
+    version = d.get("schema_version", SCHEMA_VERSION)
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise BRDFFitError(f"{path}: 'schema_version' must be a positive integer, got {version!r}")
+    if version > SCHEMA_VERSION:
+        raise BRDFFitError(
+            f"{path}: written by a newer brdf-fit (schema_version {version}; this version reads up to "
+            f"{SCHEMA_VERSION}): upgrade brdf-fit"
+        )
+
+    def finite(x: Any) -> bool:
+        # Beyond a 32-bit float the shaders (and float32 evaluation) see inf: no material has such values.
+        return (
+            isinstance(x, int | float)
+            and not isinstance(x, bool)
+            and math.isfinite(x)
+            and abs(x) <= FLOAT32_MAX
+        )
 
     def number(key: str) -> float:
         v = d[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise BRDFFitError(f"{path}: {key!r} must be a finite number, got {v!r}")
+        if not finite(v):
+            raise BRDFFitError(f"{path}: {key!r} must be a finite number (within float32), got {v!r}")
         return float(v)
 
     def channel_list(key: str) -> list[float]:
         v = d[key]
         v = [v] if isinstance(v, int | float) and not isinstance(v, bool) else v
-        if (
-            not isinstance(v, list)
-            or not v
-            or not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in v)
-        ):
-            raise BRDFFitError(f"{path}: {key!r} must be a list of finite numbers, got {v!r}")
+        if not isinstance(v, list) or not v or not all(finite(x) for x in v):
+            raise BRDFFitError(
+                f"{path}: {key!r} must be a list of finite numbers (within float32), got {v!r}"
+            )
         return [float(x) for x in v]
+
+    def optional_number(x: Any) -> bool:
+        return x is None or finite(x)
+
+    coated = d.get("coated", False)
+    if not isinstance(coated, bool):
+        raise BRDFFitError(f"{path}: 'coated' must be true or false, got {coated!r}")
+    stderr = d.get("stderr")
+    if stderr is not None:
+        if not isinstance(stderr, dict):
+            raise BRDFFitError(f"{path}: 'stderr' must be an object {{m, n, kd, ks}}, got {stderr!r}")
+        for key, v in stderr.items():
+            ok = all(optional_number(x) for x in v) if isinstance(v, list) else optional_number(v)
+            if not ok or (key in ("kd", "ks") and not isinstance(v, list | type(None))):
+                raise BRDFFitError(
+                    f"{path}: stderr {key!r} must be a number (a list for kd, ks) or null, got {v!r}"
+                )
 
     fresnel = d.get("fresnel", "exact")
     geometry = d.get("geometry", "cook-torrance")
@@ -141,20 +175,18 @@ def load_params(path: str | os.PathLike) -> tuple[CookTorrance, dict[str, Any]]:
         raise BRDFFitError(f"{path}: 'fresnel' must be one of {FRESNEL_FORMS}, got {fresnel!r}")
     if geometry not in GEOMETRY_FORMS:
         raise BRDFFitError(f"{path}: 'geometry' must be one of {GEOMETRY_FORMS}, got {geometry!r}")
-    kd, ks = channel_list("kd"), channel_list("ks")
+    kd, ks, m, n = channel_list("kd"), channel_list("ks"), number("m"), number("n")
     try:
-        params = CookTorrance(
-            m=number("m"),
-            kd=kd,
-            ks=ks,
-            n=number("n"),
-            fresnel=fresnel,
-            coated=bool(d.get("coated", False)),
-            geometry=geometry,
-        )
-    except ValueError as e:
+        params = CookTorrance(m=m, kd=kd, ks=ks, n=n, fresnel=fresnel, coated=coated, geometry=geometry)
+    except ValueError as e:  # the constructor's range checks
         raise BRDFFitError(f"{path}: {e}") from None
     channels = d.get("channels") or [str(i) for i in range(params.n_channels)]
+    if not isinstance(channels, list) or not all(
+        isinstance(c, str | int) and not isinstance(c, bool) for c in channels
+    ):
+        raise BRDFFitError(
+            f'{path}: \'channels\' must be a list of labels such as ["R", "G", "B"], got {channels!r}'
+        )
     if len(channels) != params.n_channels:
         raise BRDFFitError(f"{path}: {len(channels)} channel labels for {params.n_channels} kd/ks values")
     d["channels"] = [str(c) for c in channels]

@@ -58,6 +58,44 @@ def test_bad_files_name_the_problem(tmp_path, text, match):
     assert str(path) in str(e.value)
 
 
+GOOD = {"model": "cook-torrance", "m": 0.1, "n": 1.5, "kd": [0.1, 0.2, 0.3], "ks": [0.3, 0.3, 0.3]}
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"coated": "false"}, r"'coated' must be true or false, got 'false'"),  # a string is not False
+        ({"coated": 2}, r"'coated' must be true or false, got 2"),
+        ({"channels": 5}, r"'channels' must be a list of labels"),
+        ({"stderr": "abc"}, r"'stderr' must be an object"),
+        ({"stderr": {"m": "x"}}, r"stderr 'm' must be a number"),
+        ({"stderr": {"kd": 0.1}}, r"stderr 'kd' must be a number \(a list for kd, ks\)"),
+        ({"ks": [1e300, 1e300, 1e300]}, r"'ks' must be a list of finite numbers \(within float32\)"),
+        ({"n": 1e300}, r"'n' must be a finite number \(within float32\), got 1e\+300"),
+        (
+            {"schema_version": 99},
+            r"written by a newer brdf-fit \(schema_version 99; this version reads up to 1\)",
+        ),
+        ({"schema_version": "one"}, r"'schema_version' must be a positive integer"),
+    ],
+)
+def test_wrong_types_and_ranges_are_refused_naming_the_key(tmp_path, change, match):
+    path = tmp_path / "params.json"
+    path.write_text(json.dumps({**GOOD, **change}))
+    with pytest.raises(BRDFFitError, match=match) as e:
+        load_params(path)
+    assert str(e.value).count(str(path)) == 1  # the file named once
+
+
+def test_a_good_document_with_nulls_in_stderr_loads(tmp_path):
+    path = tmp_path / "params.json"
+    path.write_text(
+        json.dumps({**GOOD, "coated": True, "stderr": {"m": None, "n": 0.1, "kd": [None, 0.1, 0.1]}})
+    )
+    params, doc = load_params(path)
+    assert params.coated is True and doc["stderr"]["m"] is None
+
+
 def test_missing_file(tmp_path):
     with pytest.raises(BRDFFitError, match="no such file"):
         load_params(tmp_path / "nope.json")
