@@ -55,10 +55,19 @@ def call(name: str, static: str, fn: Callable[..., Any], *args: Any) -> Any:
     leaves = [jax.numpy.asarray(x) for x in leaves]
     key = _key(name, static + str(treedef), leaves)
     runner = _LOADED.get(key)
-    if runner is None:
-        runner = _load_or_export(key, fn, treedef, leaves)
-        _LOADED[key] = runner
-    return runner(*leaves)
+    if runner is not None:
+        return runner(*leaves)
+    runner = _load_or_export(key, fn, treedef, leaves)
+    try:
+        out = runner(*leaves)
+    except Exception:
+        # A cached program that deserialised but does not run (a damaged file that still parsed):
+        # drop it and run the function itself; the next process exports it anew.
+        (_DIR / f"{key}.jaxexport").unlink(missing_ok=True)
+        runner = jax.jit(lambda *xs: fn(*jax.tree_util.tree_unflatten(treedef, xs)))
+        out = runner(*leaves)
+    _LOADED[key] = runner
+    return out
 
 
 def _load_or_export(key: str, fn: Callable[..., Any], treedef: Any, leaves: list[Any]) -> Callable[..., Any]:
@@ -72,8 +81,9 @@ def _load_or_export(key: str, fn: Callable[..., Any], treedef: Any, leaves: list
     try:
         exp = export.deserialize(bytearray(path.read_bytes()))
         return jax.jit(exp.call)
-    except (OSError, ValueError, RuntimeError, TypeError, ImportError):
-        # No file yet, a stale or corrupt one, or no flatbuffers (needed to deserialise): trace anew.
+    except Exception:
+        # No file yet, a stale or damaged one (truncated files raise struct.error, flipped bytes
+        # anything), or no flatbuffers (needed to deserialise): trace anew.
         pass
     try:
         exp = export.export(jax.jit(flat))(*[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves])

@@ -195,3 +195,28 @@ def test_export_cache_round_trips_a_program_through_the_disk(tmp_path):
     assert len(calls) == n_traces
     np.testing.assert_array_equal(np.asarray(first["y"]), [1.0, 3.0, 5.0])
     np.testing.assert_array_equal(np.asarray(second["y"]), np.asarray(first["y"]))
+
+
+@pytest.mark.parametrize("damage", ["truncated", "flipped", "empty"])
+def test_a_damaged_cache_file_is_traced_anew(tmp_path, damage):
+    import jax.numpy as jnp
+
+    export_cache.enable(tmp_path)
+    export_cache._LOADED.clear()
+    try:
+        x = jnp.arange(4.0)
+        export_cache.call("damaged", "v1", lambda v: v * 3.0, x)
+        (path,) = tmp_path.glob("*.jaxexport")
+        data = path.read_bytes()
+        data = {
+            "truncated": data[: len(data) // 3],
+            "flipped": bytes(b ^ 0x5A if k % 7 == 0 else b for k, b in enumerate(data)),
+            "empty": b"",
+        }[damage]
+        path.write_bytes(data)
+        export_cache._LOADED.clear()  # a new process finds the damaged file
+        np.testing.assert_array_equal(
+            np.asarray(export_cache.call("damaged", "v1", lambda v: v * 3.0, x)), [0, 3, 6, 9]
+        )
+    finally:
+        export_cache.enable(None)

@@ -111,3 +111,11 @@ def test_parameters_of_a_fit_that_did_not_converge_are_used_with_a_warning(tmp_p
         assert warned == (status != "converged"), (name, err)
         if warned:
             assert "(status max_steps): max_steps: what the fit said" in err
+
+
+@pytest.mark.parametrize("command", [["demo"], ["posterior", "x.astm"], ["envmap", "params.json"]])
+def test_a_negative_seed_is_refused_by_the_parser(capsys, command):
+    with pytest.raises(SystemExit) as e:
+        main([*command, "--seed", "-1", "--out", "o"])
+    assert e.value.code == 2
+    assert "--seed: expected an integer >= 0, got '-1'" in capsys.readouterr().err

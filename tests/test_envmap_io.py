@@ -82,6 +82,14 @@ def test_bad_hdr_files_name_the_problem(tmp_path):
         read_hdr(tmp_path / "missing.hdr")
 
 
+def test_a_header_claiming_more_pixels_than_the_file_holds_is_refused_before_allocating():
+    head = b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 100000 +X 200000\n"
+    with pytest.raises(BRDFFitError, match=r"truncated: the header says 200000 x 100000 pixels, which take"):
+        decode_hdr(head + bytes(100), "big.hdr")  # 74.5 GiB if allocated
+    with pytest.raises(BRDFFitError, match=r"the header says 0 x 0 pixels; expected at least 1 x 1"):
+        decode_hdr(b"#?RADIANCE\n\n-Y 0 +X 0\n", "empty.hdr")
+
+
 def test_exr_round_trip(tmp_path):
     pytest.importorskip("OpenEXR")
     from brdf_fit.envmap.io import read_exr, write_exr

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-__all__ = ["add_channels_argument", "positive_int", "warn_unconverged"]
+__all__ = ["add_channels_argument", "positive_int", "seed", "warn_unconverged"]
 
 
 def _channels(text: str) -> str:
@@ -45,6 +45,17 @@ def warn_unconverged(command: str, path: Any, doc: dict[str, Any]) -> None:
     note = unconverged_note(path, doc)
     if note is not None:
         print(f"brdf-fit {command}: warning: {note}", file=sys.stderr)
+
+
+def seed(text: str) -> int:
+    """An ``argparse`` type for a random seed: an integer >= 0 (NumPy's generators take no other)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
 
 
 def positive_int(text: str) -> int:

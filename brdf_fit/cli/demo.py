@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ._args import seed
 from .fit import add_fit_arguments, fit_options, save_result, setup_jax
 
 #: The demo material: a glossy blue paint, close to the Cornell "Krylon Blue" fit.
@@ -38,7 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--noise", type=float, default=DEMO_NOISE["lognormal"], help="log-normal noise (default 0.02)"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the noise (default 0)")
     p.add_argument("--out", type=Path, help="also write OUT/params.json")
     p.add_argument("--force", action="store_true", help="replace OUT/params.json")
     p.set_defaults(func=run)

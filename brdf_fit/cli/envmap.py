@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BRDFFitError
-from ._args import positive_int, warn_unconverged
+from ._args import positive_int, seed, warn_unconverged
 
 #: Stems of the images write_envmap_outputs writes (as .exr/.hdr, with .png previews).
 OUTPUT_STEMS = ("specular_mip", "specular_fitted", "irradiance")
@@ -63,7 +63,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="texels per level checked against brute force (0: no check; default 256)",
     )
     p.add_argument("--no-previews", action="store_true", help="do not write PNG previews")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random rotations and the checked texels")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the random rotations and the checked texels")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="replace existing files in --out")
     p.set_defaults(func=run)

@@ -15,7 +15,7 @@ from .._optional import require
 from ..channels import choose_channels
 from ..errors import BRDFFitError
 from ..fileio import atomic_write_text, output_folder
-from ._args import add_channels_argument, positive_int
+from ._args import add_channels_argument, positive_int, seed
 from .fit import parse_fix
 
 OUTPUTS = ("params.json", "corner.png", "trace.png", "posterior.txt", "chain.h5")
@@ -48,7 +48,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--fix", action="append", default=[], metavar="NAME=VALUE", help="hold a parameter, e.g. --fix n=1.5"
     )
     add_channels_argument(p, auto="luminance Y, 4 sampled parameters instead of 8")
-    p.add_argument("--seed", type=int, default=0, help="random seed (the same seed gives the same chain)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (the same seed gives the same chain)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary on stdout")
     p.set_defaults(func=run)
 

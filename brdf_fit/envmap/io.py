@@ -79,6 +79,16 @@ def decode_hdr(data: bytes, name: str = "<hdr>") -> np.ndarray:
         )
     flip_y, height, flip_x, width = m.group(1) == b"+", int(m.group(2)), m.group(3) == b"-", int(m.group(4))
     buf = np.frombuffer(data, dtype=np.uint8, offset=end + 1)
+    if height < 1 or width < 1:
+        raise BRDFFitError(f"{name}: the header says {width} x {height} pixels; expected at least 1 x 1")
+    # Before allocating what the header claims: the fewest bytes those pixels can take (run-length
+    # scanlines: a 4-byte header, then 2 bytes per run of at most 127 per channel; flat: 4 a pixel).
+    fewest = height * (4 + 8 * -(-width // 127)) if 8 <= width < 32768 else height * width * 4
+    if buf.size < fewest:
+        raise BRDFFitError(
+            f"{name}: truncated: the header says {width} x {height} pixels, which take at least {fewest} "
+            f"bytes, and the file has {buf.size} after the header"
+        )
     rgbe = np.empty((height, width, 4), dtype=np.uint8)
     p = 0
     for y in range(height):
