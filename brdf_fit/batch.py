@@ -40,7 +40,7 @@ from .diagnostics import (
 )
 from .errors import BRDFFitError
 from .init import DEFAULT_M_GRID, DEFAULT_N_GRID, select_starts_jax
-from .inputs import default_tolerances, held_parameters, stack_tables
+from .inputs import check_starts_and_values, default_tolerances, held_parameters, stack_tables
 from .jacobian import ResidualFn
 from .losses import LOSSES
 from .problem import ModelSpec, ProblemData, geometry_terms
@@ -224,7 +224,8 @@ def fit_batch(
     spec = ModelSpec(n_channels=c, fresnel=fresnel, coated=bool(coated), loss=loss)
     mg = np.asarray(DEFAULT_M_GRID if m_grid is None else m_grid, dtype).ravel()
     ng = np.asarray(DEFAULT_N_GRID if n_grid is None else n_grid, dtype).ravel()
-    k_starts = int(min(max(int(n_starts), 1), mg.size * ng.size))
+    n_values = int(np.min(np.sum(w > 0, axis=(1, 2))))  # the table with the fewest values
+    k_starts = check_starts_and_values(n_starts, mg.size * ng.size, n_values, int((~held_user).sum()))
 
     devices = list(jax.devices() if devices is None else devices)
     n_dev = len(devices)

@@ -26,7 +26,15 @@ import numpy as np
 from .diagnostics import ILL_CONDITIONED, gauss_newton_stats, identifiability_warnings
 from .errors import BRDFFitError
 from .init import DEFAULT_M_GRID, DEFAULT_N_GRID, select_starts
-from .inputs import MODELS, check_options, default_tolerances, held_parameters, init_vector, prepare_table
+from .inputs import (
+    MODELS,
+    check_options,
+    check_starts_and_values,
+    default_tolerances,
+    held_parameters,
+    init_vector,
+    prepare_table,
+)
 from .inputs import parse_fixed as _parse_fixed  # noqa: F401 (the posterior sampler's import)
 from .models import CookTorrance
 from .problem import ModelSpec
@@ -138,7 +146,7 @@ def fit(
         or not np.all(np.isfinite([*mg, *ng]))
     ):
         raise BRDFFitError("fit: m_grid must hold values > 0 and n_grid values > 1")
-    k_starts = max(int(n_starts), 1)
+    k_starts = check_starts_and_values(n_starts, mg.size * ng.size, int(np.sum(w > 0)), int(free_user.sum()))
     bar = progress_bar(progress, total=3 + MAX_ACTIVE_SET_ROUNDS, desc="fit", unit="stage")
 
     base, grid_cost, grid_theta = prepare_jit(

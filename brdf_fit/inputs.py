@@ -174,6 +174,25 @@ def check_options(model: str, loss: str, solver: str, fresnel: str, covariance: 
         require("scipy", f"solver {solver!r}")
 
 
+def check_starts_and_values(n_starts: Any, grid_points: int, n_values: int, n_free: int) -> int:
+    """The number of starts, checked: a positive integer, at most the init grid's points (each start
+    is a distinct grid point; more would repeat them and only cost memory); and more measured values
+    than free parameters (else nothing is estimated: the residual variance has no degrees of freedom)."""
+    if isinstance(n_starts, bool) or not isinstance(n_starts, int | np.integer) or n_starts < 1:
+        raise BRDFFitError(f"fit: n_starts = {n_starts!r} must be a positive integer")
+    if n_starts > grid_points:
+        raise BRDFFitError(
+            f"fit: n_starts = {n_starts} exceeds the {grid_points} points of the init grid "
+            f"(m_grid x n_grid); give at most {grid_points}"
+        )
+    if n_values <= n_free:
+        raise BRDFFitError(
+            f"fit: {n_values} measured value(s) for {n_free} free parameter(s); a fit needs more values than "
+            "free parameters (hold some with fixed=..., e.g. {'n': 1.5}, or --fix n=1.5)"
+        )
+    return int(n_starts)
+
+
 def stack_tables(
     tables: Any, wi: Any, wo: Any, weights: Any, channels: Sequence[str] | None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:

@@ -177,3 +177,22 @@ def test_a_warning_about_many_correlated_pairs_lists_the_strongest_and_counts_th
     assert w.message.startswith("strongly correlated parameters: kd[0]~kd[1] (+0.999), ")  # strongest first
     assert f"and {n_pairs - MAX_LISTED} more;" in w.message
     assert len(w.message) < 400
+
+
+def test_fewer_values_than_free_parameters_is_refused_not_converged():
+    wi, wo = synthetic.random_pairs(3, seed=2)
+    truth = bf.CookTorrance(m=0.2, kd=0.1, ks=0.3, n=1.5)
+    table = synthetic.measure(lambda a, b: bf.evaluate(truth, a, b), wi, wo, ["Y"])
+    with pytest.raises(BRDFFitError, match=r"3 measured value\(s\) for 4 free parameter\(s\)"):
+        fit(table)
+    with pytest.raises(BRDFFitError, match=r"3 measured value\(s\) for 4 free parameter\(s\)"):
+        bf.fit_batch([table, table])
+    assert fit(table, fixed={"n": 1.5, "m": 0.2}).params is not None  # 3 values, 2 free: a fit
+
+
+def test_more_starts_than_grid_points_is_refused(glossy):
+    _, table = glossy
+    with pytest.raises(BRDFFitError, match=r"n_starts = 100000 exceeds the 272 points of the init grid"):
+        fit(table, n_starts=100_000)
+    with pytest.raises(BRDFFitError, match=r"n_starts = 0 must be a positive integer"):
+        fit(table, n_starts=0)
