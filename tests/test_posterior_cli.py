@@ -54,6 +54,8 @@ def test_posterior_cli_writes_outputs_refuses_overwrite_and_resumes(table_file, 
         (["--color", "rgb"], "channels rgb: only a spectral table can be converted; this one has channels Y"),
         (["--walkers", "4"], "nwalkers = 4 is too few"),
         (["--resume", "--force"], "--resume and --force exclude each other"),
+        (["--resume"], "resume=True (--resume) but there is no chain to continue at"),
+        (["--walkers", "100000000"], "x 5 steps x 6 values would store 22.4 GiB of chain (at most 4 GiB)"),
     ],
 )
 def test_posterior_cli_bad_input_is_one_line_exit_2(table_file, tmp_path, capsys, extra, message):

@@ -51,7 +51,10 @@ from .space import SamplingSpace
 from .start import ball, constrained_values, initial_walkers, refine_at_mode, start_from
 from .summary import summarize
 
-__all__ = ["DEFAULT_NSTEPS", "default_nwalkers", "posterior"]
+__all__ = ["DEFAULT_NSTEPS", "MAX_CHAIN_BYTES", "default_nwalkers", "posterior"]
+
+#: The largest chain (positions and log-probabilities, float64) a run may store.
+MAX_CHAIN_BYTES = 4 * 2**30
 
 DEFAULT_NSTEPS = 2000
 
@@ -157,6 +160,11 @@ def posterior(
         raise BRDFFitError(f"posterior: nsteps = {nsteps!r} must be a positive integer")
     if backend_path is not None and Path(backend_path).exists() and not (resume or force):
         check_backend(Path(backend_path), 0, 0, "", resume, force)  # the error, before any fitting
+    if resume and not (backend_path is not None and Path(backend_path).exists()):
+        raise BRDFFitError(
+            f"posterior: resume=True (--resume) but there is no chain to continue at {backend_path}; "
+            "run without it to start one"
+        )
     wi, wo, y, w, channels = prepare_table(table)
     has_sigma = getattr(table, "sigma", None) is not None
     noise_m = as_noise(noise).resolved(has_sigma, len(channels))
@@ -203,6 +211,15 @@ def posterior(
             f"({', '.join(names)}): "
             f"emcee's stretch move needs at least 2 * ndim = {2 * ndim} walkers (default max(4 ndim, 24) = "
             f"{default_nwalkers(ndim)})"
+        )
+    # emcee keeps every walker's position and log-probability of every step (in memory, or in
+    # the HDF5 file): refuse a run whose chain alone would not fit, before it starts.
+    chain_bytes = 8 * int(nwalkers) * int(nsteps) * (ndim + 1)
+    if chain_bytes > MAX_CHAIN_BYTES:
+        raise BRDFFitError(
+            f"posterior: {nwalkers} walkers x {nsteps} steps x {ndim + 1} values would store "
+            f"{chain_bytes / 2**30:.1f} GiB of chain (at most {MAX_CHAIN_BYTES / 2**30:.0f} GiB); use fewer "
+            "walkers or steps"
         )
 
     fingerprint = _fingerprint(
