@@ -119,3 +119,38 @@ def test_a_negative_seed_is_refused_by_the_parser(capsys, command):
         main([*command, "--seed", "-1", "--out", "o"])
     assert e.value.code == 2
     assert "--seed: expected an integer >= 0, got '-1'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["envmap", "p.json", "--env-size", "15"],
+            "--env-size: expected a power of two in [4, 4096], got '15'",
+        ),
+        (
+            ["envmap", "p.json", "--env-size", "1"],
+            "--env-size: expected a power of two in [4, 4096], got '1'",
+        ),
+        (
+            ["envmap", "p.json", "--irradiance-size", "100000"],
+            "--irradiance-size: expected an integer in [1, 256]",
+        ),
+        (["envmap", "p.json", "--samples", "1000000000"], "--samples: expected an integer in [1, 1048576]"),
+        (["envmap", "p.json", "--check-texels", "-5"], "--check-texels: expected an integer in [0, 65536]"),
+        (
+            ["normalmap", "procedural:bumps", "--size", "65536"],
+            "--size: expected a power of two in [2, 4096]",
+        ),
+    ],
+)
+def test_sizes_beyond_what_a_machine_holds_are_refused_by_the_parser(capsys, argv, message):
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--out", "o"])
+    assert e.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_an_absurd_m_max_is_refused(tmp_path, capsys):
+    path = save_params(tmp_path / "params.json", bf.CookTorrance(m=0.3, kd=0.2, ks=0.3, n=1.5), ["Y"])
+    assert main(["envmap", str(path), "--m-max", "1e9", "--out", str(tmp_path / "o")]) == 2
+    assert "--m-max must be a roughness in (0, 2]" in capsys.readouterr().err

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-__all__ = ["add_channels_argument", "positive_int", "seed", "warn_unconverged"]
+__all__ = ["add_channels_argument", "int_in", "positive_int", "seed", "warn_unconverged"]
 
 
 def _channels(text: str) -> str:
@@ -56,6 +56,23 @@ def seed(text: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
     return v
+
+
+def int_in(lo: int, hi: int, *, power_of_two: bool = False):
+    """An ``argparse`` type: an integer in ``[lo, hi]`` (a power of two if asked). The upper bounds
+    keep a typo from asking for hours of work or more memory than a machine has."""
+    what = f"a power of two in [{lo}, {hi}]" if power_of_two else f"an integer in [{lo}, {hi}]"
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not lo <= v <= hi or (power_of_two and v & (v - 1)):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return v
+
+    return parse
 
 
 def positive_int(text: str) -> int:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BRDFFitError
-from ._args import positive_int, seed, warn_unconverged
+from ._args import int_in, seed, warn_unconverged
 
 #: Stems of the images write_envmap_outputs writes (as .exr/.hdr, with .png previews).
 OUTPUT_STEMS = ("specular_mip", "specular_fitted", "irradiance")
@@ -38,17 +38,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--method", choices=METHODS, default="filtered", help="pre-filter method (default filtered)"
     )
-    p.add_argument("--samples", type=positive_int, help="samples per texel (default by method)")
+    p.add_argument("--samples", type=int_in(1, 1 << 20), help="samples per texel (default by method)")
     p.add_argument(
         "--env-size",
-        type=positive_int,
+        type=int_in(4, 4096, power_of_two=True),
         help="face size of the source cube (power of two; default 128 for the sky, else from the file)",
     )
-    p.add_argument("--size", type=positive_int, help="face size of mip level 0 (default: the source's)")
-    p.add_argument("--levels", type=positive_int, help="ladder levels (default: the full chain to 1x1)")
+    p.add_argument(
+        "--size",
+        type=int_in(4, 4096, power_of_two=True),
+        help="face size of mip level 0 (default: the source's)",
+    )
+    p.add_argument("--levels", type=int_in(1, 13), help="ladder levels (default: the full chain to 1x1)")
     p.add_argument("--m-max", type=float, default=1.0, help="roughness of the last level (default 1)")
     p.add_argument(
-        "--irradiance-size", type=positive_int, default=32, help="irradiance face size (default 32)"
+        "--irradiance-size", type=int_in(1, 256), default=32, help="irradiance face size (default 32)"
     )
     p.add_argument(
         "--format",
@@ -58,7 +62,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--check-texels",
-        type=int,
+        type=int_in(0, 1 << 16),
         default=256,
         help="texels per level checked against brute force (0: no check; default 256)",
     )
@@ -102,8 +106,10 @@ def run(args: argparse.Namespace) -> int:
 
     params, doc = load_params(args.params)
     warn_unconverged("envmap", args.params, doc)
-    if not np.isfinite(args.m_max) or args.m_max <= 0:
-        raise BRDFFitError(f"--m-max must be a positive number, got {args.m_max}")
+    if not (np.isfinite(args.m_max) and 0 < args.m_max <= 2):
+        raise BRDFFitError(
+            f"--m-max must be a roughness in (0, 2] (the lobe is a uniform blur by then), got {args.m_max}"
+        )
     # all of write_envmap_outputs' names, before the pre-filter runs
     outputs = ["envmap.json", "sh9.json", *(f"{k}*.{x}" for k in OUTPUT_STEMS for x in ("exr", "hdr", "png"))]
     check_outputs_free(args.out, outputs, force=args.force)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..errors import BRDFFitError
 from ..fileio import check_outputs_free
-from ._args import warn_unconverged
+from ._args import int_in, warn_unconverged
 
 PROCEDURAL = ("bumps", "noise", "v-groove")
 
@@ -36,7 +36,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--green", choices=("+y", "-y"), default="+y", help="+y: OpenGL maps (default), -y: DirectX"
     )
-    p.add_argument("--size", type=int, default=64, help="size of procedural maps (default 64)")
+    p.add_argument(
+        "--size",
+        type=int_in(2, 4096, power_of_two=True),
+        default=64,
+        help="size of procedural maps (default 64)",
+    )
     p.add_argument("--format", choices=("auto", "exr", "hdr"), default="auto", help="float image format")
     p.add_argument(
         "--no-compare", action="store_true", help="skip the naive / Toksvig / ground-truth comparison"
