@@ -106,7 +106,8 @@ def parse_fixed(fixed: Mapping[str, Any] | None, channels: list[str]) -> dict[in
         if vals.size == 1:
             vals = np.repeat(vals, len(idx))
         if vals.size != len(idx):
-            raise BRDFFitError(f"fit: fixed {key!r} needs 1 or {len(idx)} values, got {vals.size}")
+            counts = "1 value" if len(idx) == 1 else f"1 or {len(idx)} values (one per channel)"
+            raise BRDFFitError(f"fit: fixed {key!r} takes {counts}, got {vals.size}")
         for i, v in zip(idx, vals, strict=True):
             lower_ok = v > 0 if i < 2 else v >= 0
             if not np.isfinite(v) or not lower_ok:

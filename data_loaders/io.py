@@ -38,6 +38,18 @@ def _looks_like_merl(data: bytes) -> bool:
     return 12 + 24 * dims[0] * dims[1] * dims[2] == len(data)
 
 
+#: Leading bytes of image and archive files that are not BRDF tables.
+_NOT_BRDF = (
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"),
+    (b"#?RADIANCE", "a Radiance .hdr image"),
+    (b"#?RGBE", "a Radiance .hdr image"),
+    (b"v/1\x01", "an OpenEXR image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"\x89HDF\r\n\x1a\n", "an HDF5 file (a brdf-fit posterior chain.h5?)"),
+    (b"%PDF", "a PDF document"),
+)
+
+
 def detect_format(path: str | os.PathLike[str], data: bytes | None = None) -> str:
     """One of :data:`FORMATS`, from the file's content (suffix as a tie-break). Errors name the file."""
     if data is None:
@@ -49,6 +61,18 @@ def detect_format(path: str | os.PathLike[str], data: bytes | None = None) -> st
         return "npz"
     if _looks_like_merl(data) or suffix == ".binary":
         return "merl"
+    # Files of other kinds that users hand over by mistake: say what they look like.
+    for magic, kind in _NOT_BRDF:
+        if data.startswith(magic):
+            raise LoaderError(
+                f"this is {kind}", path=path, expected="a BRDF table (" + ", ".join(FORMATS) + ")"
+            )
+    if data.lstrip()[:1] in (b"{", b"["):
+        raise LoaderError(
+            "this looks like JSON (a brdf-fit params.json or a scene?)",
+            path=path,
+            expected="a BRDF table (" + ", ".join(FORMATS) + ")",
+        )
     text = read_text(path, data, what="BRDF")  # binary junk fails here, naming the offset
     from .cornell import looks_like_astm
 
@@ -90,6 +114,17 @@ def load(path: str | os.PathLike[str], *, format: str | None = None, **options: 
     (:func:`data_loaders.spectral.to_rgb` ...). Bad input raises :class:`LoaderError` naming the
     file, the line and what was expected.
     """
+    try:
+        return _load(path, format, options)
+    except LoaderError as e:
+        if e.path is not None:
+            raise
+        # Readers that check arrays (the .npz reader, the table constructor, the spectral grid)
+        # do not know the file: name it here, keeping what they said.
+        raise LoaderError(e.problem, path=path, line=e.line, expected=e.expected) from None
+
+
+def _load(path: str | os.PathLike[str], format: str | None, options: dict[str, Any]) -> BRDFTable:
     data = read_bytes(path)
     fmt = format or detect_format(path, data)
     if fmt not in FORMATS:

@@ -154,3 +154,8 @@ def test_an_absurd_m_max_is_refused(tmp_path, capsys):
     path = save_params(tmp_path / "params.json", bf.CookTorrance(m=0.3, kd=0.2, ks=0.3, n=1.5), ["Y"])
     assert main(["envmap", str(path), "--m-max", "1e9", "--out", str(tmp_path / "o")]) == 2
     assert "--m-max must be a roughness in (0, 2]" in capsys.readouterr().err
+
+
+def test_fixing_a_shared_parameter_with_several_values_says_it_takes_one(capsys):
+    assert main(["demo", "--fix", "m=0.1,0.2"]) == 2
+    assert "fixed 'm' takes 1 value, got 2" in capsys.readouterr().err

@@ -169,3 +169,34 @@ def test_cli_bad_file_one_line_exit_2(cli, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert err.startswith(f"brdf-fit info: error: {p}, line 2: theta_o = 'x' is not a number; expected")
+
+
+@pytest.mark.parametrize(
+    ("content", "kind"),
+    [
+        (b"\x89PNG\r\n\x1a\n" + bytes(40), "a PNG image"),
+        (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 1\n\x80\x80\x80\x80", "a Radiance .hdr image"),
+        (b'{\n  "model": "cook-torrance", "m": 0.1\n}\n', "looks like JSON"),
+    ],
+)
+def test_a_file_of_another_kind_says_what_it_looks_like(tmp_path, content, kind):
+    path = tmp_path / "given.astm"
+    path.write_bytes(content)
+    _expect(path, re.escape(kind))
+
+
+def test_errors_of_the_array_checks_name_the_file(tmp_path):
+    import numpy as np
+
+    from data_loaders import synthetic
+
+    wi, wo = synthetic.random_pairs(4, seed=0)
+    table = synthetic.measure(lambda a, b: np.full((len(a), 1), 0.1), wi, wo, ["Y"])
+    path = table.save(tmp_path / "t.npz")
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["values"] = arrays["values"].copy()
+    arrays["values"][0, 0] = np.nan
+    bad = tmp_path / "nan.npz"
+    np.savez(bad, **arrays)
+    _expect(bad, r"values\[0, 0\] = nan is not finite")

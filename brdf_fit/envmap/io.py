@@ -227,6 +227,7 @@ def write_exr(path: str | os.PathLike, image: np.ndarray, *, force: bool = False
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
     """Read ``.hdr``/``.pic`` or ``.exr`` by extension: float32 ``(H, W, C)``."""
+    require_file(path, "an .hdr or .exr image")
     suffix = Path(path).suffix.lower()
     if suffix in (".hdr", ".pic", ".rgbe"):
         return read_hdr(path)
