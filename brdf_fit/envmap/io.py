@@ -227,12 +227,13 @@ def write_exr(path: str | os.PathLike, image: np.ndarray, *, force: bool = False
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
     """Read ``.hdr``/``.pic`` or ``.exr`` by extension: float32 ``(H, W, C)``."""
-    require_file(path, "an .hdr or .exr image")
     suffix = Path(path).suffix.lower()
     if suffix in (".hdr", ".pic", ".rgbe"):
         return read_hdr(path)
     if suffix == ".exr":
         return read_exr(path)
+    if Path(path).is_dir():  # a folder (which rarely has a suffix) says so
+        raise BRDFFitError(f"{path}: is a directory (expected an .hdr or .exr image)")
     raise BRDFFitError(f"{path}: unknown HDR image type {suffix!r}; expected .hdr or .exr")
 
 
