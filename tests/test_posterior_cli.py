@@ -76,3 +76,28 @@ def test_parse_fix():
     assert parse_fix(["n=1.5", "kd[R]=0.1"]) == {"n": 1.5, "kd[R]": 0.1}
     with pytest.raises(BRDFFitError, match="finite"):
         parse_fix(["n=inf"])
+
+
+def test_ctrl_c_during_sampling_is_one_line_and_the_chain_resumes(table_file, tmp_path, capsys, monkeypatch):
+    from brdf_fit.posterior.likelihood import LogPosterior
+
+    calls = {"n": 0}
+    original = LogPosterior.__call__
+
+    def interrupted_at_the_60th_call(self, u):
+        calls["n"] += 1
+        if calls["n"] == 60:
+            raise KeyboardInterrupt
+        return original(self, u)
+
+    monkeypatch.setattr(LogPosterior, "__call__", interrupted_at_the_60th_call)
+    out = tmp_path / "post"
+    args = ["posterior", str(table_file), "--steps", "200", "--walkers", "24", "--out", str(out), "--quiet"]
+    assert main(args) == 130
+    captured = capsys.readouterr()
+    assert "emcee: Exception" not in captured.out + captured.err and "Traceback" not in captured.err
+    assert captured.err.strip().endswith("brdf-fit posterior: interrupted")
+    monkeypatch.setattr(LogPosterior, "__call__", original)
+    assert main([*args[:3], "20", *args[4:], "--resume"]) == 0  # the stored chain continues
+    steps = json.loads((out / "params.json").read_text())["posterior"]["diagnostics"]["nsteps"]
+    assert 20 < steps < 220

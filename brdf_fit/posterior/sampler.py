@@ -59,6 +59,28 @@ MAX_CHAIN_BYTES = 4 * 2**30
 DEFAULT_NSTEPS = 2000
 
 
+class InterruptibleLogProb:
+    """The log-probability as emcee calls it, with Ctrl-C made quiet.
+
+    emcee prints a full traceback for any exception raised in the log-probability, a
+    KeyboardInterrupt too. This wrapper catches it there, answers -inf for the rest of that step
+    (every proposal rejected: the walkers stay where they were) and sets ``interrupted``, which
+    the sampling loop turns back into a KeyboardInterrupt between steps.
+    """
+
+    def __init__(self, fn: Any) -> None:
+        self.fn = fn
+        self.interrupted = False
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        if not self.interrupted:
+            try:
+                return self.fn(u)
+            except KeyboardInterrupt:
+                self.interrupted = True
+        return np.full(np.shape(u)[0], -np.inf)
+
+
 def default_nwalkers(ndim: int) -> int:
     """``max(4 ndim, 24)``, rounded up to an even number."""
     n = max(4 * ndim, 24)
@@ -253,15 +275,18 @@ def posterior(
     if backend_path is not None:
         backend = open_backend(Path(backend_path), nwalkers, ndim, fingerprint, names, previous)
 
-    sampler = emcee.EnsembleSampler(nwalkers, ndim, log_post, vectorize=True, backend=backend)
+    guarded = InterruptibleLogProb(log_post)
+    sampler = emcee.EnsembleSampler(nwalkers, ndim, guarded, vectorize=True, backend=backend)
     log_post.n_calls = log_post.n_evaluations = log_post.nan_count = 0  # count the sampling alone
     t0 = time.perf_counter()
     with backend.session() if backend is not None else contextlib.nullcontext():
         if previous > 0:  # continue the stored chain, with the random state stored after its last step
-            sampler.run_mcmc(None, int(nsteps), progress=progress)
+            state = sampler.get_last_sample()
         else:
             state = emcee.State(u0, log_prob=lp0, random_state=np.random.RandomState(seed).get_state())
-            sampler.run_mcmc(state, int(nsteps), progress=progress)
+        for _ in sampler.sample(state, iterations=int(nsteps), progress=progress):  # run_mcmc's loop
+            if guarded.interrupted:
+                raise KeyboardInterrupt  # between steps: the stored chain ends at a whole step
         sampling_time = time.perf_counter() - t0
     chain_u = sampler.get_chain()  # after the session: every buffered step is in the file
     log_prob = sampler.get_log_prob()
