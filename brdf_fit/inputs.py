@@ -85,6 +85,10 @@ def prepare_table(
     return wi, wo, y, np.array(w), [str(x) for x in channels]
 
 
+#: Largest m one may hold: the posterior's prior bound; the init grid and measured materials end at 1.
+M_MAX_FIXED = 2.0
+
+
 def parse_fixed(fixed: Mapping[str, Any] | None, channels: list[str]) -> dict[int, float]:
     """``{"n": 1.5, "ks": 0, "kd[R]": 0.1, "kd": [..]}`` -> {index in theta: value}."""
     c = len(channels)
@@ -109,11 +113,11 @@ def parse_fixed(fixed: Mapping[str, Any] | None, channels: list[str]) -> dict[in
             counts = "1 value" if len(idx) == 1 else f"1 or {len(idx)} values (one per channel)"
             raise BRDFFitError(f"fit: fixed {key!r} takes {counts}, got {vals.size}")
         for i, v in zip(idx, vals, strict=True):
-            lower_ok = v > 0 if i < 2 else v >= 0
-            if not np.isfinite(v) or not lower_ok:
-                raise BRDFFitError(
-                    f"fit: fixed {names[i]} = {v:g} is out of range ({'> 0' if i < 2 else '>= 0'})"
-                )
+            lo_ok, what = (v > 0, "> 0") if i == 1 else (v >= 0, ">= 0")
+            if i == 0:  # m: an RMS slope; beyond M_MAX the lobe is flat and Ks only scales it
+                lo_ok, what = (0 < v <= M_MAX_FIXED, f"in (0, {M_MAX_FIXED:g}], a Beckmann RMS slope")
+            if not np.isfinite(v) or not lo_ok:
+                raise BRDFFitError(f"fit: fixed {names[i]} = {v:g} is out of range ({what})")
             out[i] = float(v)
     return out
 

@@ -159,3 +159,30 @@ def test_an_absurd_m_max_is_refused(tmp_path, capsys):
 def test_fixing_a_shared_parameter_with_several_values_says_it_takes_one(capsys):
     assert main(["demo", "--fix", "m=0.1,0.2"]) == 2
     assert "fixed 'm' takes 1 value, got 2" in capsys.readouterr().err
+
+
+def test_fixing_m_beyond_a_beckmann_slope_is_refused(capsys):
+    assert main(["demo", "--fix", "m=100"]) == 2
+    assert "fixed m = 100 is out of range (in (0, 2], a Beckmann RMS slope)" in capsys.readouterr().err
+
+
+def test_a_csv_saved_with_a_byte_order_mark_is_read(tmp_path, capsys):
+    path = tmp_path / "d.csv"
+    path.write_text("\ufefftheta_i,phi_i,theta_o,phi_o\n10,0,20,180\n", encoding="utf-8")
+    assert main(["eval", "--directions", str(path)]) == 0
+    assert capsys.readouterr().out.splitlines()[1].startswith("10,0,20,180,")
+
+
+def test_library_warnings_are_one_line_naming_the_command(monkeypatch, capsys):
+    import warnings
+
+    import brdf_fit.cli.info as info
+
+    def run(args):
+        warnings.warn("overflow encountered in exp", RuntimeWarning, stacklevel=1)
+        return 0
+
+    monkeypatch.setattr(info, "run", run)
+    assert main(["info", "x.astm"]) == 0
+    err = capsys.readouterr().err
+    assert err == "brdf-fit info: warning: RuntimeWarning: overflow encountered in exp\n"

@@ -12,6 +12,7 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 __all__ = ["main"]
@@ -60,6 +61,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     errors = _user_error_types()
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning(args.command)
+        return _run(args, errors)
+
+
+def _one_line_warning(command: str):
+    """Python, NumPy and Matplotlib warnings as one line naming the command, without the source
+    line that the default format prints (it is our code, not the user's)."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        print(f"brdf-fit {command}: warning: {category.__name__}: {message}", file=sys.stderr)
+
+    return show
+
+
+def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> int:
     try:
         return int(args.func(args) or 0)
     except errors as e:

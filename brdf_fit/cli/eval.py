@@ -93,7 +93,9 @@ def builtin_grid() -> np.ndarray:
 
 def read_angles_csv(path: Path) -> np.ndarray:
     """Rows of (theta_i, phi_i, theta_o, phi_o) in degrees; errors name the file and line."""
-    text = read_input_text(path, "a CSV of theta_i, phi_i, theta_o, phi_o in degrees")
+    text = read_input_text(path, "a CSV of theta_i, phi_i, theta_o, phi_o in degrees").removeprefix(
+        "\ufeff"
+    )  # a BOM
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if header is None:
