@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from typing import Any
 
 __all__ = ["add_channels_argument", "int_in", "positive_int", "seed", "warn_unconverged"]
@@ -47,40 +48,31 @@ def warn_unconverged(command: str, path: Any, doc: dict[str, Any]) -> None:
         print(f"brdf-fit {command}: warning: {note}", file=sys.stderr)
 
 
-def seed(text: str) -> int:
-    """An ``argparse`` type for a random seed: an integer >= 0 (NumPy's generators take no other)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
-
-
-def int_in(lo: int, hi: int, *, power_of_two: bool = False):
-    """An ``argparse`` type: an integer in ``[lo, hi]`` (a power of two if asked). The upper bounds
-    keep a typo from asking for hours of work or more memory than a machine has."""
-    what = f"a power of two in [{lo}, {hi}]" if power_of_two else f"an integer in [{lo}, {hi}]"
+def _int_type(ok: Callable[[int], bool], what: str) -> Callable[[str], int]:
+    """An ``argparse`` type: an integer for which ``ok`` holds, with an error that says ``what``
+    was expected and quotes what was given."""
 
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if not lo <= v <= hi or (power_of_two and v & (v - 1)):
+        if not ok(v):
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
         return v
 
     return parse
 
 
-def positive_int(text: str) -> int:
-    """An ``argparse`` type: an integer >= 1, with an error that quotes what was given."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
+#: A random seed: an integer >= 0 (NumPy's generators take no other).
+seed = _int_type(lambda v: v >= 0, "an integer >= 0")
+#: A count: an integer >= 1.
+positive_int = _int_type(lambda v: v >= 1, "a positive integer")
+
+
+def int_in(lo: int, hi: int, *, power_of_two: bool = False) -> Callable[[str], int]:
+    """An integer in ``[lo, hi]`` (a power of two if asked). The upper bounds keep a typo from
+    asking for hours of work or more memory than a machine has."""
+    if power_of_two:
+        return _int_type(lambda v: lo <= v <= hi and not v & (v - 1), f"a power of two in [{lo}, {hi}]")
+    return _int_type(lambda v: lo <= v <= hi, f"an integer in [{lo}, {hi}]")
