@@ -172,7 +172,10 @@ def fit(
             if len(theta0) == k_starts:
                 break
         if not theta0:
-            raise BRDFFitError("fit: the model is not finite at any grid point; check the data")
+            raise BRDFFitError(
+                "fit: the model is not finite at any point of the init grid; check the data and the "
+                "fixed values"
+            )
         theta0 = np.stack(theta0)
     else:
         theta0 = init_vector(init, c)[None, :]

@@ -220,3 +220,12 @@ def test_a_damaged_cache_file_is_traced_anew(tmp_path, damage):
         )
     finally:
         export_cache.enable(None)
+
+
+def test_a_bad_file_among_several_is_refused_before_the_first_fit(rgb_file, tmp_path, capsys):
+    png = tmp_path / "photo.png"
+    png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
+    out = tmp_path / "out"
+    assert main(["fit", str(rgb_file), str(png), "--out", str(out), "--quiet"]) == 2
+    assert "photo.png: this is a PNG image" in capsys.readouterr().err
+    assert not out.exists()  # nothing was fitted or written

@@ -224,6 +224,9 @@ def run(args: argparse.Namespace) -> int:
     targets = output_paths(list(args.files), args.out)
     for t in targets:  # refuse before any work is done
         check_writable(t, force=args.force)
+    if len(args.files) > 1:  # a missing, unreadable or foreign third file: said before the first fit
+        for path in args.files:
+            data_loaders.detect_format(path)
     failed = []
     for path, target in zip(args.files, targets, strict=True):
         t0 = time.perf_counter()
