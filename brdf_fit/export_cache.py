@@ -64,19 +64,26 @@ def call(name: str, static: str, fn: Callable[..., Any], *args: Any) -> Any:
         # A cached program that deserialised but does not run (a damaged file that still parsed):
         # drop it and run the function itself; the next process exports it anew.
         (_DIR / f"{key}.jaxexport").unlink(missing_ok=True)
-        runner = jax.jit(lambda *xs: fn(*jax.tree_util.tree_unflatten(treedef, xs)))
+        runner = jax.jit(_flat(fn, treedef))
         out = runner(*leaves)
     _LOADED[key] = runner
     return out
+
+
+def _flat(fn: Callable[..., Any], treedef: Any) -> Callable[..., Any]:
+    """``fn`` of the flattened leaves (what export and the compiled programs take)."""
+
+    def flat(*xs: Any) -> Any:
+        return fn(*jax.tree_util.tree_unflatten(treedef, xs))
+
+    return flat
 
 
 def _load_or_export(key: str, fn: Callable[..., Any], treedef: Any, leaves: list[Any]) -> Callable[..., Any]:
     from jax import export
 
     path = _DIR / f"{key}.jaxexport"
-
-    def flat(*xs: Any) -> Any:
-        return fn(*jax.tree_util.tree_unflatten(treedef, xs))
+    flat = _flat(fn, treedef)
 
     try:
         exp = export.deserialize(bytearray(path.read_bytes()))

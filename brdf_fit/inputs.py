@@ -85,8 +85,9 @@ def prepare_table(
     return wi, wo, y, np.array(w), [str(x) for x in channels]
 
 
-#: Largest m one may hold: the posterior's prior bound; the init grid and measured materials end at 1.
-M_MAX_FIXED = 2.0
+#: Largest Beckmann m the tool takes anywhere (a held m, the posterior's prior, envmap --m-max):
+#: beyond it the lobe is flat and Ks only scales it; the init grid and measured materials end at 1.
+M_MAX = 2.0
 
 
 def parse_fixed(fixed: Mapping[str, Any] | None, channels: list[str]) -> dict[int, float]:
@@ -113,10 +114,11 @@ def parse_fixed(fixed: Mapping[str, Any] | None, channels: list[str]) -> dict[in
             counts = "1 value" if len(idx) == 1 else f"1 or {len(idx)} values (one per channel)"
             raise BRDFFitError(f"fit: fixed {key!r} takes {counts}, got {vals.size}")
         for i, v in zip(idx, vals, strict=True):
-            lo_ok, what = (v > 0, "> 0") if i == 1 else (v >= 0, ">= 0")
-            if i == 0:  # m: an RMS slope; beyond M_MAX the lobe is flat and Ks only scales it
-                lo_ok, what = (0 < v <= M_MAX_FIXED, f"in (0, {M_MAX_FIXED:g}], a Beckmann RMS slope")
-            if not np.isfinite(v) or not lo_ok:
+            in_range, what = {
+                0: (0 < v <= M_MAX, f"in (0, {M_MAX:g}], a Beckmann RMS slope"),
+                1: (v > 0, "> 0"),
+            }.get(i, (v >= 0, ">= 0"))
+            if not np.isfinite(v) or not in_range:
                 raise BRDFFitError(f"fit: fixed {names[i]} = {v:g} is out of range ({what})")
             out[i] = float(v)
     return out

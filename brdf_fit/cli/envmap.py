@@ -102,13 +102,15 @@ def run(args: argparse.Namespace) -> int:
     from ..envmap.prefilter import Environment
     from ..envmap.sky import sky_cube
     from ..fileio import check_outputs_free
+    from ..inputs import M_MAX
     from ..params_io import load_params
 
     params, doc = load_params(args.params)
     warn_unconverged("envmap", args.params, doc)
-    if not (np.isfinite(args.m_max) and 0 < args.m_max <= 2):
+    if not (np.isfinite(args.m_max) and 0 < args.m_max <= M_MAX):
         raise BRDFFitError(
-            f"--m-max must be a roughness in (0, 2] (the lobe is a uniform blur by then), got {args.m_max}"
+            f"--m-max must be a roughness in (0, {M_MAX:g}] (the lobe is a uniform blur by then), "
+            f"got {args.m_max}"
         )
     # all of write_envmap_outputs' names, before the pre-filter runs
     outputs = ["envmap.json", "sh9.json", *(f"{k}*.{x}" for k in OUTPUT_STEMS for x in ("exr", "hdr", "png"))]

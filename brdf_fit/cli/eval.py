@@ -93,9 +93,8 @@ def builtin_grid() -> np.ndarray:
 
 def read_angles_csv(path: Path) -> np.ndarray:
     """Rows of (theta_i, phi_i, theta_o, phi_o) in degrees; errors name the file and line."""
-    text = read_input_text(path, "a CSV of theta_i, phi_i, theta_o, phi_o in degrees").removeprefix(
-        "\ufeff"
-    )  # a BOM
+    text = read_input_text(path, "a CSV of theta_i, phi_i, theta_o, phi_o in degrees")
+    text = text.removeprefix("\ufeff")  # the byte-order mark some spreadsheets write
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if header is None:

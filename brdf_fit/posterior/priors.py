@@ -49,6 +49,7 @@ import numpy as np
 from jax.typing import ArrayLike
 
 from ..errors import BRDFFitError
+from ..inputs import M_MAX
 
 __all__ = [
     "DEFAULT_PRIORS",
@@ -312,7 +313,7 @@ class HalfNormal(Prior):
 
 #: The weakly informative defaults of the module docstring, by base name.
 DEFAULT_PRIORS: dict[str, Prior] = {
-    "m": LogUniform(1e-3, 2.0),
+    "m": LogUniform(1e-3, M_MAX),
     "n": Uniform(1.0, 4.0),
     "kd": Uniform(0.0, 5.0),
     "ks": Uniform(0.0, 5.0),
