@@ -9,12 +9,14 @@ the transform of :mod:`brdf_fit.transforms`: ``J = (d r / d u) diag(d theta / d 
   information of residuals of one common variance estimated from the fit (as
   ``scipy.optimize.curve_fit`` with ``absolute_sigma=False``);
 - ``"robust"`` (the default of :func:`brdf_fit.fit`): the sandwich
-  ``(J^T J)^-1 (J^T diag(r^2) J) (J^T J)^-1 M / (M - p)``, valid when the residuals' variance differs
-  from sample to sample. Multiplicative (log-normal) measurement noise under the log loss is such a
-  case: the log residual of a dark diffuse sample is far less noisy than that of a bright
-  highlight, and ``s^2 (J^T J)^-1`` then understates the uncertainty of m several-fold
-  (``tests/test_fit_noise.py`` counts it). Parameters whose Jacobian column is 0
-(held ones, or m and n when Ks = 0) are left out and get an infinite standard error when free.
+  ``(J^T J)^-1 (J^T diag(r_i^2 / (1 - h_i)^2) J) (J^T J)^-1`` with ``h_i`` the leverage of sample
+  ``i`` (HC3), valid when the residuals' variance differs from sample to sample. Multiplicative
+  (log-normal) measurement noise under the log loss is such a case: the log residual of a dark
+  diffuse sample is far less noisy than that of a bright highlight, and ``s^2 (J^T J)^-1`` then
+  understates the uncertainty of m several-fold (``tests/test_fit_noise.py`` counts it).
+
+Parameters whose Jacobian column is 0 (held ones, or m and n when Ks = 0) are left out and get an
+infinite standard error when free.
 
 The condition number is that of ``J`` with unit-norm columns: scale-free, so large values mean
 that parameter combinations (not units) are undetermined.
@@ -39,7 +41,7 @@ References
   ``s^2 (J^T J)^-1``) and ch. 3 (ill-conditioning and parameter identifiability).
 - Bates, D. M. & Watts, D. G. 1988. *Nonlinear Regression Analysis and Its Applications*, ch. 2.
 - White, H. 1980. "A Heteroskedasticity-Consistent Covariance Matrix Estimator and a Direct Test
-  for Heteroskedasticity". Econometrica 48(4); MacKinnon, J. G. & White, H. 1985 (the HC1 factor).
+  for Heteroskedasticity". Econometrica 48(4); MacKinnon, J. G. & White, H. 1985 (HC3).
 """
 
 from __future__ import annotations
@@ -94,9 +96,9 @@ def gauss_newton_stats(
     """Covariance from the Jacobian ``d r / d theta`` (M, P) and residuals (M,) at the solution.
 
     ``kind="gauss-newton"``: ``s^2 (J^T J)^-1`` (residuals of equal variance).
-    ``kind="robust"``: the sandwich ``(J^T J)^-1 J^T diag(r^2) J (J^T J)^-1 M / (M - p)`` (White's
-    heteroscedasticity-consistent estimator, HC1), right when the residuals' spread varies over
-    the samples -- as for multiplicative noise under the log loss.
+    ``kind="robust"``: the sandwich ``(J^T J)^-1 J^T diag(r^2 / (1 - h)^2) J (J^T J)^-1`` (White's
+    heteroscedasticity-consistent estimator with MacKinnon & White's HC3 leverages), right when the
+    residuals' spread varies over the samples -- as for multiplicative noise under the log loss.
     Held parameters (``free`` false) get 0 variance; free ones with a zero column get ``inf``.
     """
     if kind not in COVARIANCES:

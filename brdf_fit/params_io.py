@@ -27,6 +27,7 @@ __all__ = [
     "json_default",
     "load_params",
     "params_to_dict",
+    "posterior_median_params",
     "save_params",
     "unconverged_note",
 ]
@@ -191,3 +192,44 @@ def load_params(path: str | os.PathLike) -> tuple[CookTorrance, dict[str, Any]]:
         raise BRDFFitError(f"{path}: {len(channels)} channel labels for {params.n_channels} kd/ks values")
     d["channels"] = [str(c) for c in channels]
     return params, d
+
+
+def posterior_median_params(
+    params: CookTorrance, doc: dict[str, Any], path: str | os.PathLike
+) -> CookTorrance:
+    """``params`` with every sampled parameter replaced by its posterior median (``doc["posterior"]``).
+
+    A ``params.json`` of ``brdf-fit posterior`` carries the least-squares fit at its top level and
+    the posterior under ``"posterior"``; held parameters keep the fit's value.
+    """
+    post = doc.get("posterior")
+    if not isinstance(post, dict) or not isinstance(post.get("parameters"), dict):
+        raise BRDFFitError(
+            f"{path}: no posterior in this params.json (written by brdf-fit fit?); the posterior median "
+            "needs the params.json of brdf-fit posterior"
+        )
+    channels = [str(c) for c in doc.get("channels", [])]
+    kd = np.asarray(params.kd, dtype=float).ravel().copy()
+    ks = np.asarray(params.ks, dtype=float).ravel().copy()
+    values = {"m": float(params.m), "n": float(params.n)}
+    for name, q in post["parameters"].items():
+        median = q.get("q50") if isinstance(q, dict) else None
+        if not isinstance(median, int | float) or isinstance(median, bool) or not math.isfinite(median):
+            raise BRDFFitError(f"{path}: posterior parameter {name!r} has no finite median 'q50'")
+        base, _, rest = name.partition("[")
+        if base in ("m", "n"):
+            values[base] = float(median)
+        elif base in ("kd", "ks"):
+            label = rest.rstrip("]")
+            if label not in channels:
+                raise BRDFFitError(f"{path}: posterior parameter {name!r} names no channel of {channels}")
+            (kd if base == "kd" else ks)[channels.index(label)] = float(median)
+    return CookTorrance(
+        m=values["m"],
+        n=values["n"],
+        kd=kd,
+        ks=ks,
+        fresnel=params.fresnel,
+        coated=params.coated,
+        geometry=params.geometry,
+    )

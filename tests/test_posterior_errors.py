@@ -44,10 +44,11 @@ def test_nan_initial_log_prob_names_the_prior():
 
 
 def test_zero_initial_probability_names_the_likelihood():
-    """kd held at 0 and a mirror-like lobe: the model is exactly 0 where values were measured."""
+    """kd held at 0 and a mirror-like lobe: the model is exactly 0 where values were measured, which
+    multiplicative noise cannot produce (the fit's log residuals stay finite there)."""
     start = brdf_fit.CookTorrance(m=0.01, kd=0.0, ks=0.5, n=1.5)
     with pytest.raises(BRDFFitError, match=r"The initial log_prob was -inf .* the likelihood is 0"):
-        posterior(well_identified(), start, fixed={"kd": 0.0}, nwalkers=24, nsteps=10)
+        posterior(well_identified(), start, fixed={"kd": 0.0}, noise="lognormal", nwalkers=24, nsteps=10)
 
 
 @pytest.mark.parametrize(

@@ -17,6 +17,7 @@ import scipy.stats as st
 import brdf_fit
 from brdf_fit.errors import BRDFFitError
 from brdf_fit.posterior import (
+    FitLoss,
     Gaussian,
     LogNormal,
     LogPosterior,
@@ -73,7 +74,10 @@ def _reference(table: BRDFTable, noise: NoiseModel, theta: np.ndarray, scales: n
         if noise.use_table_sigma:
             s_i = table.sigma[i, c] / y[i, c] if noise.log_space else table.sigma[i, c]
         s = sc[c] * s_i
-        if noise.kind == "lognormal":
+        if noise.kind == "loss":  # the Löw et al. 2012 log residual, written out here
+            r = math.log1p(f[i, c] * table.wi[i, 2]) - math.log1p(y[i, c] * table.wi[i, 2])
+            lp = st.norm.logpdf(r, loc=0.0, scale=s)
+        elif noise.kind == "lognormal":
             lp = st.lognorm.logpdf(y[i, c], s=s, scale=f[i, c])
         elif noise.kind == "gaussian":
             lp = st.norm.logpdf(y[i, c], loc=f[i, c], scale=s)
@@ -86,6 +90,8 @@ def _reference(table: BRDFTable, noise: NoiseModel, theta: np.ndarray, scales: n
 
 
 CASES = [
+    ("loss shared", FitLoss(per_channel=False)),
+    ("loss per channel", FitLoss(per_channel=True)),
     ("lognormal sampled", LogNormal("sample", per_channel=False, use_table_sigma=False)),
     ("lognormal per channel", LogNormal("sample", per_channel=True, use_table_sigma=False)),
     ("lognormal table sigma", LogNormal()),
@@ -137,20 +143,60 @@ def test_log_prob_is_minus_inf_outside_the_prior_and_counts_nan(table):
     assert lp(u)[0] == -np.inf and lp.nan_count == 1
 
 
-def test_matched_weights_make_least_squares_residuals_the_log_residuals(table):
-    """With f_ref = f the weighted l2 residual is ln(f/y) to second order (the Laplace start)."""
-    noise = LogNormal("sample", use_table_sigma=False).resolved(True, 2)
+def test_adjusted_loss_likelihood_evaluates_the_model_at_the_adjusted_parameters(table):
+    """theta_hat + C (theta - theta_hat) enters the model: the scipy reference at that point."""
+    noise = FitLoss(per_channel=True).resolved(True, 2)
     terms = prepare_likelihood(table, noise)
+    space = SamplingSpace(("R", "G"), np.ones(6, bool), np.zeros(6), noise.scale_names(("R", "G")))
+    priors = Priors().with_defaults(sigma=noise.default_scale_prior()).resolve(space.names)
+    theta_hat = np.array([0.25, 1.6, 0.3, 0.1, 0.5, 0.7])
+    c = np.eye(6) + 0.1 * np.random.default_rng(2).standard_normal((6, 6))
+    lp = LogPosterior(terms, space, priors, (theta_hat - c @ theta_hat, c))
+    u = _walkers(space, 5, seed=4)
+    ll = lp.components(u)["log_likelihood"]
+    theta = np.asarray(space.theta(u))
+    scales = np.asarray(space.scales(u))
+    for k in range(u.shape[0]):
+        want = _reference(table, noise, theta_hat + c @ (theta[k] - theta_hat), scales[k])
+        assert ll[k] == pytest.approx(want, rel=1e-10, abs=1e-8), k
+
+
+def test_sandwich_adjustment_gives_the_likelihood_the_fits_robust_covariance(table):
+    """C^T H C equals the inverse sandwich; for one channel the sandwich is fit()'s robust one."""
+    from brdf_fit.posterior.adjustment import sandwich_adjustment
+
+    one = BRDFTable(table.wi, table.wo, table.values[:, :1].clip(1e-3), ["R"])
     with jax.enable_x64(True):
-        f = np.asarray(brdf_fit.evaluate(TRUTH, table.wi, table.wo))
-    w = terms.matched_weights(f)
-    keep = terms.keep
-    r_ls = np.sqrt(w[keep]) * (f[keep] - table.values[keep])
-    r_log = np.sqrt(terms.w[keep]) * (np.log(f[keep]) - np.log(table.values[keep]))
-    # y = f exp(e): (f - y) / (y^(1/4) f^(3/4)) = exp(-e/4) - exp(3e/4) = -e - e^2/4 + O(e^3)
-    eps = np.abs(r_log) / np.sqrt(terms.w[keep])
-    assert np.all(np.abs(r_ls - r_log) <= np.sqrt(terms.w[keep]) * (0.25 * eps**2 + 0.2 * eps**3) + 1e-15)
-    assert np.all(w[~keep] == 0)
+        fr = brdf_fit.fit(one)
+    noise = FitLoss().resolved(False, 1)
+    terms = prepare_likelihood(one, noise)
+    space = SamplingSpace(("R",), np.ones(4, bool), np.zeros(4), ("sigma",))
+    adj = sandwich_adjustment(terms, space, fr.theta)
+    np.testing.assert_array_equal(adj.index, [0, 1, 2, 3])
+    np.testing.assert_allclose(adj.cov_sandwich, fr.covariance, rtol=1e-6)
+    # the adjusted curvature, from a finite-difference Hessian of the log-likelihood in theta
+    priors = Priors().with_defaults(sigma=noise.default_scale_prior()).resolve(space.names)
+    lp = LogPosterior(terms, space, priors, adj.as_pair())
+    s_hat = float(adj.scale_hat[0])
+
+    def ll(theta):
+        u = space.unconstrained(np.append(theta, s_hat))
+        return float(lp.components(u[None])["log_likelihood"][0])
+
+    h = np.zeros((4, 4))
+    step = 1e-4 * np.abs(fr.theta)
+    for i in range(4):
+        for j in range(4):
+            e_i, e_j = np.eye(4)[i] * step[i], np.eye(4)[j] * step[j]
+            h[i, j] = (
+                ll(fr.theta + e_i + e_j)
+                - ll(fr.theta + e_i - e_j)
+                - ll(fr.theta - e_i + e_j)
+                + ll(fr.theta - e_i - e_j)
+            ) / (4 * step[i] * step[j])
+    cov_adjusted = np.linalg.inv(-h)
+    # Gauss-Newton (the adjustment's H) and the full Hessian differ by the residuals' curvature
+    np.testing.assert_allclose(np.sqrt(np.diag(cov_adjusted)), np.sqrt(np.diag(fr.covariance)), rtol=0.2)
 
 
 def test_noise_model_errors_and_names():

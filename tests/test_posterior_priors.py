@@ -149,7 +149,11 @@ def prior_only_posterior():
         ks=Uniform(0.1, 2.0),
         sigma=LogUniform(0.01, 0.1),
     )
-    return posterior(table, truth, priors=priors, nwalkers=32, nsteps=2500, seed=1, find_mode=False), priors
+    # log-normal noise: its walkers move in log m, log(n - 1), ..., so the Jacobian is exercised
+    post = posterior(
+        table, truth, priors=priors, noise="lognormal", nwalkers=32, nsteps=2500, seed=1, find_mode=False
+    )
+    return post, priors
 
 
 def test_prior_only_sampling_reproduces_every_prior(prior_only_posterior):
@@ -166,3 +170,30 @@ def test_prior_only_sampling_reproduces_every_prior(prior_only_posterior):
         u = cdf(post[name])
         # the CDF of the samples under the prior is uniform: its quantiles sit at 0.1, 0.5, 0.9
         np.testing.assert_allclose(np.quantile(u, [0.1, 0.5, 0.9]), [0.1, 0.5, 0.9], atol=0.06, err_msg=name)
+
+
+def test_mode_on_a_prior_bound_is_named():
+    """n = 1.5 in the data, a prior that ends at 1.4: the prior, not the data, cuts the posterior."""
+    from posterior_cases import well_identified
+
+    post = posterior(
+        well_identified(), priors=Priors(n=Uniform(1.0, 1.4)), nsteps=300, seed=0, run_checks=False
+    )
+    bound = [w for w in post.warnings if w.code == "mode_at_prior_bound"]
+    assert len(bound) == 1 and "mode of n" in bound[0].message and "1.4" in bound[0].message
+    # the domain's own bound (kd >= 0, n >= 1) is physics, not a choice of prior: no warning
+    post = posterior(well_identified(), nsteps=300, seed=0, run_checks=False)
+    assert "mode_at_prior_bound" not in post.warning_codes
+    assert "posterior_is_prior" not in post.warning_codes
+
+
+def test_posterior_that_is_its_prior_is_named():
+    """Every weight ~0: the data say nothing, and each parameter's posterior is its prior."""
+    from brdf_fit.posterior.priors import prior_warnings
+    from brdf_fit.posterior.summary import summarize
+
+    rng = np.random.default_rng(0)
+    samples = np.c_[rng.uniform(1.0, 20.0, 4000), rng.normal(0.3, 0.01, 4000)]
+    stats = summarize(samples, ["n", "kd[Y]"])
+    out = prior_warnings(stats, [Uniform(1.0, 20.0), Uniform(0.0, 5.0)], ["n", "kd[Y]"])
+    assert [w.code for w in out] == ["posterior_is_prior"] and "posterior of n " in out[0].message

@@ -17,6 +17,7 @@ from posterior_cases import TRUTH, no_grazing, well_identified
 from brdf_fit.errors import BRDFFitError
 from brdf_fit.params_io import load_params
 from brdf_fit.posterior import Priors, Uniform, compare_laplace, laplace_at_mode, posterior
+from brdf_fit.posterior.priors import N_PRIOR_MAX
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +46,9 @@ def test_well_identified_posterior_agrees_with_the_laplace_approximation(identif
     mode = compare_laplace(post.stats, laplace_at_mode(post.log_posterior, post.stats.quantiles[1]))
     np.testing.assert_allclose(mode.sd_ratio, 1.0, atol=0.15, err_msg=mode.table())
     assert mode.max_correlation_difference < 0.1, mode.table()
-    # and the truth is inside the posterior's bulk
-    truth = {"m": 0.2, "n": 1.5, "kd[Y]": 0.3, "ks[Y]": 0.5, "sigma": 0.03}
+    # and the truth is inside the posterior's bulk (sigma is the scale of the log-metric
+    # residuals, not the 3 % log-normal noise)
+    truth = {"m": 0.2, "n": 1.5, "kd[Y]": 0.3, "ks[Y]": 0.5}
     for name, v in truth.items():
         i = post.stats.index(name)
         assert abs(post.stats.mean[i] - v) < 4 * post.stats.sd[i], name
@@ -68,12 +70,12 @@ def test_without_grazing_angles_laplace_overstates_the_n_ks_correlation(ridge, i
     assert abs(rho_lap) - abs(rho_mcmc) > 0.1
     # n is far less determined than with grazing angles
     assert post.stats.sd[i_n] > 10 * identified.stats.sd[identified.stats.index("n")]
-    # Laplace's 90% intervals leave the parameters' domains (n > 1, Ks >= 0) or the prior (n <= 4)
-    lo, hi = lap.interval()
-    assert lo[i_n] < 1.0 or hi[i_n] > 4.0
+    # Laplace's 90% intervals leave the parameters' domains (n > 1, Ks >= 0)
+    lo, _ = lap.interval()
+    assert lo[i_n] < 1.0
     assert lo[i_ks] < 0.0
     q05, q95 = post.stats.interval("n")
-    assert 1.0 < q05 and q95 < 4.0
+    assert 1.0 < q05 and q95 < N_PRIOR_MAX
     assert not post.laplace.adequate
 
 
@@ -126,7 +128,7 @@ def test_params_json_holds_least_squares_and_posterior(tmp_path, identified):
         assert got["sd"] == pytest.approx(float(np.std(samples[:, k], ddof=1)), rel=1e-12)
     corr = np.asarray(section["correlation"]["matrix"])
     np.testing.assert_allclose(corr, np.corrcoef(samples, rowvar=False), atol=1e-12)
-    assert section["priors"]["n"] == {"prior": "Uniform(1, 4)", "source": "default"}
+    assert section["priors"]["n"] == {"prior": "Uniform(1, 20)", "source": "default"}
     assert section["diagnostics"]["burn_in"] == post.burn_in
     assert set(section["diagnostics"]["rhat"]) == set(post.names)
     assert section["laplace"]["adequate"] in (True, False)
@@ -150,9 +152,10 @@ def test_corner_and_trace_plots_are_png(tmp_path, ridge):
 def test_summary_names_priors_noise_and_diagnostics(identified):
     text = identified.summary()
     for piece in (
-        "log-normal",
-        "LogUniform(0.001, 2)",
-        "Uniform(1, 4)",
+        "the fit's 'log' residuals",
+        "sandwich",
+        "LogUniform(0.0001, 2)",
+        "Uniform(1, 20)",
         "R-hat",
         "tau",
         "Laplace",

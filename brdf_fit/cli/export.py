@@ -37,6 +37,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="replace existing files in --out")
     p.add_argument("--quiet", action="store_true", help="do not print the plan")
     p.add_argument(
+        "--use",
+        choices=("fit", "posterior-median"),
+        default="fit",
+        help="which parameters of a brdf-fit posterior params.json to export: the least-squares fit "
+        "(default) or the posterior medians",
+    )
+    p.add_argument(
         "--no-env-maps",
         action="store_true",
         help="with an environment: write the shaders only, not the pre-filtered maps and SH9 (envmap/)",
@@ -61,11 +68,13 @@ def run(args: argparse.Namespace) -> int:
     import jax
 
     from ..export import plan, write_export
-    from ..params_io import load_params
+    from ..params_io import load_params, posterior_median_params
 
     # Fitted values are kept in float64 end to end: the shaders' literals have 9 digits.
     with jax.enable_x64(True):
         params, doc = load_params(args.params)
+        if args.use == "posterior-median":
+            params = posterior_median_params(params, doc, args.params)
         warn_unconverged("export", args.params, doc)
         scene = _scene(args.scene)
         p = plan(params, scene, info=doc, source=args.params.name)

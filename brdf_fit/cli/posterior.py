@@ -1,8 +1,9 @@
 """``brdf-fit posterior``: fit a measurement, sample its posterior with emcee, write the results.
 
 Writes into ``--out`` (default ``<FILE stem>-posterior/``): ``params.json`` (the least-squares
-result with the posterior under ``"posterior"``), ``corner.png``, ``trace.png``, ``posterior.txt``
-(the printed summary) and ``chain.h5`` (emcee's HDF5 backend, which ``--resume`` continues).
+result of ``brdf-fit fit`` with the posterior under ``"posterior"``), ``corner.png``, ``trace.png``,
+``predictive.png`` (the posterior predictive check), ``posterior.txt`` (the printed summary) and
+``chain.h5`` (emcee's HDF5 backend, which ``--resume`` continues).
 """
 
 from __future__ import annotations
@@ -15,10 +16,13 @@ from .._optional import require
 from ..channels import choose_channels
 from ..errors import BRDFFitError
 from ..fileio import atomic_write_text, output_folder
+from ..losses import LOSSES
+from ..posterior.noise import NOISE_KINDS
+from ..posterior.sampler import DEFAULT_MAX_STEPS
 from ._args import add_channels_argument, positive_int, seed
 from .fit import parse_fix
 
-OUTPUTS = ("params.json", "corner.png", "trace.png", "posterior.txt", "chain.h5")
+OUTPUTS = ("params.json", "corner.png", "trace.png", "predictive.png", "posterior.txt", "chain.h5")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -27,20 +31,44 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="posterior uncertainty of the fitted parameters (emcee), with corner and trace plots",
         description=(
             "Fit the Cook-Torrance model to FILE, then sample the posterior of m, n, Kd, Ks and the noise "
-            "scale with emcee (log-normal noise by default, weakly informative priors), and write "
-            "params.json (least squares + posterior), corner.png, trace.png, posterior.txt and chain.h5 "
+            "scale with emcee (by default from the fit's own residuals, with the width of the fit's sandwich "
+            "covariance; weakly informative priors) until the chain's criteria hold, and write "
+            "params.json (least squares + posterior), corner.png, trace.png, predictive.png, posterior.txt "
+            "and chain.h5 "
             "into --out. Existing outputs are replaced only with --force; --resume continues the chain in "
             "chain.h5 and rewrites the other outputs."
         ),
     )
     p.add_argument("file", type=Path, help="a BRDF measurement (ASTM, .brdf, MERL, CSV or .npz table)")
-    p.add_argument("--steps", type=positive_int, default=2000, help="steps per walker (default 2000)")
+    p.add_argument(
+        "--steps",
+        type=positive_int,
+        default=None,
+        help="steps per walker (default: until 50 tau, R-hat <= 1.01 and ESS >= 400 hold, at most "
+        "--max-steps)",
+    )
+    p.add_argument(
+        "--max-steps",
+        type=positive_int,
+        default=DEFAULT_MAX_STEPS,
+        help=f"cap of the default run (default {DEFAULT_MAX_STEPS})",
+    )
     p.add_argument("--walkers", type=positive_int, default=None, help="walkers (default max(4 ndim, 24))")
     p.add_argument("--out", type=Path, default=None, help="output directory (default <FILE stem>-posterior)")
     p.add_argument("--force", action="store_true", help="replace existing outputs (and start a new chain)")
     p.add_argument("--resume", action="store_true", help="continue the chain stored in --out/chain.h5")
     p.add_argument(
-        "--noise", choices=["lognormal", "gaussian", "student-t"], default="lognormal", help="noise model"
+        "--noise",
+        choices=NOISE_KINDS,
+        default="loss",
+        help="likelihood: 'loss' (default) the fit's own residuals, width adjusted to the fit's sandwich "
+        "covariance; lognormal, gaussian, student-t: measurement-noise models that assume the model is right",
+    )
+    p.add_argument(
+        "--loss",
+        choices=LOSSES,
+        default="log",
+        help="the fit's loss (as brdf-fit fit --loss; default log): the least-squares fit and its residuals",
     )
     p.add_argument("--fresnel", choices=["exact", "schlick", "none"], default="exact")
     p.add_argument("--coated", action="store_true", help="coated form (1-F) Kd + F Ks")
@@ -56,7 +84,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import data_loaders
 
-    from ..posterior import posterior
+    from ..posterior import NoiseModel, posterior
 
     out = args.out if args.out is not None else Path(f"{args.file.stem}-posterior")
     if args.resume and args.force:
@@ -81,9 +109,10 @@ def run(args: argparse.Namespace) -> int:
     with output_folder(out):  # a refusal or failure of the sampler leaves no empty folder behind
         post = posterior(
             table,
-            noise=args.noise,
+            noise=NoiseModel(args.noise, loss=args.loss),
             nwalkers=args.walkers,
             nsteps=args.steps,
+            max_steps=args.max_steps,
             seed=args.seed,
             backend_path=out / "chain.h5",
             resume=args.resume,
@@ -98,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
     post.save_params(out / "params.json", overwrite=replace)
     post.corner(out / "corner.png", force=replace)
     post.trace(out / "trace.png", force=replace)
+    post.predictive(out / "predictive.png", force=replace)
     atomic_write_text(out / "posterior.txt", text, force=replace)
     if not args.quiet:
         sys.stdout.write(text)

@@ -6,7 +6,9 @@
 
 Modules, one idea each: :mod:`.priors` (the priors, in one place), :mod:`.space` (the sampling
 space and its Jacobian), :mod:`.noise` (noise models), :mod:`.likelihood` (the jitted
-log-probability), :mod:`.start` (where the walkers start, and the checks before sampling),
+log-probability), :mod:`.adjustment` (its curvature adjusted to the fit's sandwich),
+:mod:`.checks` (posterior predictive check, residual structure, block bootstrap), :mod:`.start`
+(where the walkers start, and the checks before sampling),
 :mod:`.sampler` (:func:`posterior`), :mod:`.backend` (HDF5 chains), :mod:`.diagnostics`,
 :mod:`.summary`, :mod:`.laplace`, :mod:`.plots` and :mod:`.result` (:class:`Posterior`).
 
@@ -20,6 +22,10 @@ from __future__ import annotations
 import sys
 import types
 
+from .adjustment import Adjustment as Adjustment
+from .adjustment import sandwich_adjustment as sandwich_adjustment
+from .checks import PosteriorChecks as PosteriorChecks
+from .checks import posterior_checks as posterior_checks
 from .diagnostics import ChainDiagnostics as ChainDiagnostics
 from .diagnostics import chain_diagnostics as chain_diagnostics
 from .laplace import LaplaceApproximation as LaplaceApproximation
@@ -29,6 +35,7 @@ from .laplace import laplace_at_mode as laplace_at_mode
 from .laplace import laplace_from_fit as laplace_from_fit
 from .likelihood import LogPosterior as LogPosterior
 from .likelihood import prepare_likelihood as prepare_likelihood
+from .noise import FitLoss as FitLoss
 from .noise import Gaussian as Gaussian
 from .noise import LogNormal as LogNormal
 from .noise import NoiseModel as NoiseModel
@@ -51,7 +58,9 @@ from .summary import summarize as summarize
 
 __all__ = [
     "DEFAULT_PRIORS",
+    "Adjustment",
     "ChainDiagnostics",
+    "FitLoss",
     "Gaussian",
     "HalfNormal",
     "LaplaceApproximation",
@@ -62,6 +71,7 @@ __all__ = [
     "NoiseModel",
     "Normal",
     "Posterior",
+    "PosteriorChecks",
     "PosteriorSummary",
     "Prior",
     "Priors",
@@ -75,7 +85,9 @@ __all__ = [
     "laplace_at_mode",
     "laplace_from_fit",
     "posterior",
+    "posterior_checks",
     "prepare_likelihood",
+    "sandwich_adjustment",
     "summarize",
     "trace_plot",
 ]

@@ -5,11 +5,10 @@ negative Hessian as covariance. Two are offered:
 
 - :func:`laplace_from_fit`: the least-squares fit's covariance (:mod:`brdf_fit.diagnostics`; a
   user's ``fit()`` gives the robust sandwich by default), the answer a user has for free after
-  ``fit()``. When :func:`brdf_fit.posterior` runs the fit itself it asks for the Gauss-Newton
-  ``s^2 (J^T J)^-1`` and uses weights that make the least-squares
-  residual the likelihood's standardised residual to first order, so this *is* the Laplace
-  approximation of that likelihood with flat priors (the noise scale gets ``s / sqrt(2 M)``).
-  A fit with another loss approximates another objective; the comparison then says so.
+  ``fit()``. For the default ``loss`` likelihood, whose residuals are the fit's and whose
+  curvature is adjusted to the sandwich, this *is* its Laplace approximation with flat priors
+  (one channel; the noise scale gets ``s / sqrt(2 M)``). For a measurement-noise model it
+  approximates another objective, and the comparison says so.
 - :func:`laplace_at_mode`: the mode of the very log posterior that was sampled (priors
   included, in the parameters' own units), and the Hessian there (central differences of the
   JAX gradient).
@@ -130,14 +129,14 @@ def laplace_from_fit(
     notes = []
     if not matched:
         notes.append(
-            f"the fit used the '{fit_result.loss}' loss, not the posterior's {noise_kind} likelihood: its "
-            "covariance approximates a different objective"
+            f"the fit minimised its '{fit_result.loss}' residuals, not the posterior's {noise_kind} "
+            "likelihood: its covariance approximates a different objective"
         )
-    if matched and noise_kind != "gaussian" and np.any(np.asarray(scale_hat) > 0.15):
+    if matched and len(fit_result.channels) > 1:
         notes.append(
-            f"the residuals are large (sigma = {float(np.max(scale_hat)):.2f} in ln y): the "
-            "least-squares residual "
-            "(f - y) / sqrt(y f) no longer follows ln(f / y), so the fit's optimum is not the likelihood's"
+            "the fit's robust covariance treats the channels of a sample as independent residuals; "
+            "the posterior's sandwich takes them as one (a measurement's error and the model's misfit "
+            "are shared by its channels), which changes the widths of the shared m and n"
         )
     if noise_kind == "student-t":
         notes.append(
@@ -177,14 +176,12 @@ def laplace_at_mode(log_post: Any, start: np.ndarray, *, max_steps: int = 200) -
     fn = log_post._fn
     data = log_post.data
     with jax.enable_x64(True):
-        offsets = np.asarray(space.constrained(jnp.full((space.ndim,), -jnp.inf)))  # theta at u = -inf
-
         vg = _value_and_grad(fn)
 
         def value_and_grad(u: jax.Array) -> tuple[jax.Array, jax.Array]:
             return vg(u, data)
 
-        u0 = np.log(np.asarray(start, float) - offsets)
+        u0 = space.unconstrained(np.asarray(start, float))
         value0 = float(value_and_grad(jnp.asarray(u0))[0])
         if not np.isfinite(value0):
             nan = np.full((space.ndim, space.ndim), np.nan)
@@ -204,17 +201,18 @@ def laplace_at_mode(log_post: Any, start: np.ndarray, *, max_steps: int = 200) -
             options={"maxiter": max_steps, "gtol": 1e-9},
         )
         u_mode = np.asarray(res.x, float)
-        v_mode = np.exp(u_mode) + offsets
+        v_mode = np.asarray(space.constrained(jnp.asarray(u_mode)))
         g_norm = float(np.max(np.abs(value_and_grad(jnp.asarray(u_mode))[1])))
 
-        # d(-log p)/dv = d(-log p)/du / (dv/du), dv/du = v - offsets
+        # d(-log p)/dv = d(-log p)/du / (dv/du)
         def grad_v(v: np.ndarray) -> np.ndarray:
-            g_u = np.asarray(value_and_grad(jnp.asarray(np.log(v - offsets)))[1], float)
-            return g_u / (v - offsets)
+            g_u = np.asarray(value_and_grad(jnp.asarray(space.unconstrained(v)))[1], float)
+            return g_u / space.dvalues_du(v)
 
         h = np.empty((space.ndim, space.ndim))
+        scale = np.where(np.isfinite(space.offsets()), space.dvalues_du(v_mode), np.abs(v_mode))
         for k in range(space.ndim):
-            step = 1e-5 * max(abs(v_mode[k] - offsets[k]), 1e-12)
+            step = 1e-5 * max(abs(scale[k]), 1e-12)
             e = np.zeros(space.ndim)
             e[k] = step
             h[:, k] = (grad_v(v_mode + e) - grad_v(v_mode - e)) / (2 * step)

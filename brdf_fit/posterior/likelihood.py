@@ -1,6 +1,12 @@
 """The likelihood of a table under a noise model, and the jitted log-probability emcee evaluates
 for all walkers at once (the noise models are those of :mod:`brdf_fit.posterior.noise`).
 
+The model values are :func:`brdf_fit.problem.model_values` and, for the default ``loss`` model,
+the residuals :func:`brdf_fit.losses.loss_residuals`: the functions the least-squares fit
+evaluates, so that the likelihood's mode is the fit's optimum. The model parameters enter through
+the curvature adjustment ``theta_hat + C (theta - theta_hat)`` of
+:mod:`brdf_fit.posterior.adjustment` (``C`` the identity for the measurement-noise models).
+
 Samples enter the likelihood with their table weight as an exponent: weight 0 leaves a sample out
 (a selection), weight 1 is the ordinary likelihood; other weights give a tempered ("power")
 likelihood whose credible intervals are no longer calibrated. Samples with a direction at or below
@@ -29,9 +35,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import BRDFFitError
-from ..fresnel import fresnel_exact, fresnel_schlick, r0_from_ior
 from ..inputs import prepare_table
-from ..microfacet import beckmann_ndf_tan2
+from ..losses import loss_residuals
 from ..problem import Geometry, ModelSpec, geometry_terms, model_values
 from .noise import NoiseModel
 from .priors import Prior
@@ -46,7 +51,7 @@ class LikelihoodData(eqx.Module):
     """The arrays of one problem (a pytree argument, so one compilation serves equal shapes)."""
 
     geom: Geometry
-    #: ln y (log models) or y, (N, C); arbitrary but finite where ``w == 0``
+    #: ln y (log models) or y (gaussian, loss), (N, C); arbitrary but finite where ``w == 0``
     y_term: jax.Array
     #: 1 / s_i (N, C); 0 where ``w == 0``
     inv_s: jax.Array
@@ -62,6 +67,9 @@ class LikelihoodData(eqx.Module):
     scale_fixed: jax.Array
     #: numbers of the built-in prior families, one row per sampled parameter (ndim, 2)
     prior_params: jax.Array
+    #: the curvature adjustment: the model sees ``adjust_offset + adjust @ theta`` (P,) and (P, P)
+    adjust_offset: jax.Array
+    adjust: jax.Array
 
 
 _model_values = eqx.filter_jit(model_values)
@@ -113,6 +121,8 @@ def _compiled(
     coated: bool,
     masked: bool = True,
     unit_weights: bool = False,
+    loss: str = "log",
+    linear: bool = False,
 ):
     """Jitted ``components(u (K, ndim), data) -> (log_prior_terms (K, ndim), log_jac (K,), log_lik (K,))``.
 
@@ -132,32 +142,25 @@ def _compiled(
         scale_names=tuple(f"s{i}" for i in range(n_scales)),
         fresnel=fresnel,
         coated=coated,
+        linear=linear,
     )
     half_nu1 = 0.5 * (nu + 1.0)
-
-    def model(theta: jax.Array, g: Geometry) -> jax.Array:
-        """f (N, C) in 1/sr: ``brdf_fit.problem.linear_basis`` with the Fresnel form fixed here.
-
-        The same terms as the fitter's (the model's own D and F on its precomputed geometry), but
-        the form is chosen in Python rather than by the fitter's ``lax.switch``, so that XLA fuses
-        the model, the logarithm and the sum into one loop over the samples.
-        """
-        c = n_channels
-        m, n, kd, ks = theta[0], theta[1], theta[2 : 2 + c], theta[2 + c :]
-        d = beckmann_ndf_tan2(g.tan2_h, g.cos2_h, m)
-        if fresnel == "exact":
-            f = fresnel_exact(g.o_dot_h, 1.0, n)
-        elif fresnel == "schlick":
-            f = fresnel_schlick(g.o_dot_h, r0_from_ior(1.0, n))
-        else:
-            f = jnp.ones_like(g.o_dot_h)
-        a = g.valid * ((1.0 - f) if coated else 1.0) / jnp.pi
-        b = f * d * g.g_factor
-        return a[:, None] * kd + b[:, None] * ks
+    spec = ModelSpec(n_channels=n_channels, fresnel=fresnel, coated=coated, loss=loss)
+    safe_theta = jnp.asarray([0.5, 1.5] + [0.1] * (2 * n_channels))  # any point of the domain, f > 0
 
     def log_lik_one(theta: jax.Array, scale: jax.Array, d: LikelihoodData) -> jax.Array:
-        f = model(theta, d.geom)  # (N, C)
-        if kind == "gaussian":
+        theta = d.adjust_offset + d.adjust @ theta  # the curvature adjustment
+        # The model is smooth and finite at an adjusted kd, ks < 0 or n < 1 (the log residual
+        # clamps f cos > -1; Fresnel at n < 1 is internal reflection), which the walkers' theta
+        # never reach: no cut there, which the sampler would see as a hard wall in a rotated
+        # direction. m <= 0 or n <= 0 have no model (D divides by m^2): likelihood 0, with the
+        # double where keeping the model and its gradient finite.
+        inside = (theta[0] > 0) & (theta[1] > 0)
+        theta = jnp.where(inside, theta, safe_theta.astype(theta.dtype))
+        f = model_values(spec, theta, d.geom)  # (N, C), the fit's model
+        if kind == "loss":
+            r = loss_residuals(loss, f, d.y_term, d.geom.cos_i)  # the fit's residuals
+        elif kind == "gaussian":
             r = d.y_term - f
         else:
             # double where: ln f only on kept values (elsewhere ln 1 = 0 = y_term, and inv_s = 0,
@@ -169,7 +172,7 @@ def _compiled(
         q = jnp.log1p(z * z / nu) if kind == "student-t" else z * z
         core = jnp.sum(q) if unit_weights else jnp.sum(d.w * q)
         core = -half_nu1 * core if kind == "student-t" else -0.5 * core
-        return core - jnp.sum(d.w_c * jnp.log(scale)) + d.const
+        return jnp.where(inside, core - jnp.sum(d.w_c * jnp.log(scale)) + d.const, -jnp.inf)
 
     def components(u: jax.Array, d: LikelihoodData):
         values = space.constrained(u)  # (K, ndim)
@@ -215,25 +218,25 @@ class LikelihoodTerms:
     const: float
     excluded: dict[str, int]
 
-    def matched_weights(self, f_ref: np.ndarray | None = None) -> np.ndarray:
-        """Least-squares weights (N, C) whose ``l2`` fit matches this likelihood.
+    def residuals(self, f: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """The likelihood's residuals at scale 1 (N, C) for model values ``f``, 0 where not kept.
 
-        Gaussian: ``w / s_i^2`` (exact). Log models, first fit: ``w / (y s_i)^2`` (residual
-        ``(f - y) / y``, biased by ``-1.5 sigma^2`` relative); with the model values ``f_ref`` of
-        that fit, ``w / (s_i^2 sqrt(y) f_ref^1.5)``: the estimating equation then holds
-        ``(f - y) / sqrt(y) = -2 sqrt(f) sinh(eps / 2)`` for ``y = f exp(eps)``, whose mean is 0
-        for any noise symmetric in ``ln y`` (no bias), and the residuals keep the variance
-        ``sigma^2`` of the likelihood to first order (so the Gauss-Newton covariance is its
-        Laplace approximation).
+        ``loss``: the fit's loss residuals; ``gaussian``: ``(y - f) / s_i``; log models:
+        ``(ln y - ln f) / s_i`` (where ``f > 0``). ``rows``: the rows ``f`` belongs to.
         """
-        if not self.noise.log_space:
-            return np.where(self.keep, self.w * self.inv_s**2, 0.0)
-        y_safe = np.where(self.keep, self.y, 1.0)
-        if f_ref is None:
-            return np.where(self.keep, self.w * (self.inv_s / y_safe) ** 2, 0.0)
-        f_ref = np.asarray(f_ref, dtype=float)
-        ref = np.where(self.keep & (f_ref > 0), f_ref, y_safe)  # a model value of 0: fall back to y
-        return np.where(self.keep, self.w * self.inv_s**2 / (np.sqrt(y_safe) * ref**1.5), 0.0)
+        f = np.asarray(f, dtype=float)
+        sel = slice(None) if rows is None else rows
+        y, keep, inv_s = self.y[sel], self.keep[sel], self.inv_s[sel]
+        if self.noise.kind == "loss":
+            cos_i = np.asarray(self.wi, float)[sel, 2]
+            with jax.enable_x64(True):
+                r = np.asarray(loss_residuals(self.noise.loss, jnp.asarray(f), jnp.asarray(y), cos_i))
+        elif self.noise.log_space:
+            keep = keep & (f > 0)
+            r = np.log(np.where(keep, y, 1.0)) - np.log(np.where(keep, f, 1.0))
+        else:
+            r = y - f
+        return np.where(keep, r * inv_s, 0.0)
 
     def scale_estimate(self, f: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """Maximum-likelihood noise scale(s) for model values ``f`` (N, C): one, or one per channel.
@@ -244,14 +247,9 @@ class LikelihoodTerms:
         """
         f = np.asarray(f, dtype=float)
         sel = slice(None) if rows is None else rows
-        y, keep0, inv_s, w0 = self.y[sel], self.keep[sel], self.inv_s[sel], self.w[sel]
-        keep = keep0 & (f > 0) if self.noise.log_space else keep0
-        if self.noise.log_space:
-            r = np.log(np.where(keep, y, 1.0)) - np.log(np.where(keep, f, 1.0))
-        else:
-            r = y - f
-        z2 = np.where(keep, (r * inv_s) ** 2, 0.0)
-        w = np.where(keep, w0, 0.0)
+        keep = self.keep[sel] & (f > 0) if self.noise.log_space else self.keep[sel]
+        z2 = self.residuals(f, rows) ** 2
+        w = np.where(keep, self.w[sel], 0.0)
         if self.noise.per_channel:
             return np.sqrt(np.sum(w * z2, axis=0) / np.maximum(w.sum(axis=0), 1e-300) + 1e-300)
         return np.atleast_1d(np.sqrt(np.sum(w * z2) / max(float(np.sum(w)), 1e-300) + 1e-300))
@@ -260,7 +258,7 @@ class LikelihoodTerms:
 def prepare_likelihood(table: Any, noise: NoiseModel) -> LikelihoodTerms:
     """Validate the table and precompute the likelihood's arrays for a resolved noise model."""
     wi, wo, y, w, channels = prepare_table(table)
-    sigma = getattr(table, "sigma", None) if noise.use_table_sigma else None
+    sigma = getattr(table, "sigma", None) if noise.use_table_sigma and noise.measurement else None
     valid = (wi[:, 2] > 0) & (wo[:, 2] > 0)
     keep = (w > 0) & valid[:, None]
     nonpositive = keep & (y <= 0) if noise.log_space else np.zeros_like(keep)
@@ -324,9 +322,18 @@ class LogPosterior:
     space : SamplingSpace
     priors : list of Prior
         One per sampled name (``space.names``), already resolved.
+    adjustment : (offset (P,), C (P, P)), optional
+        The curvature adjustment of :mod:`~brdf_fit.posterior.adjustment`: the model is evaluated
+        at ``offset + C theta`` (default: none, ``theta`` itself).
     """
 
-    def __init__(self, terms: LikelihoodTerms, space: SamplingSpace, priors: list[Prior]):
+    def __init__(
+        self,
+        terms: LikelihoodTerms,
+        space: SamplingSpace,
+        priors: list[Prior],
+        adjustment: tuple[np.ndarray, np.ndarray] | None = None,
+    ):
         if len(priors) != space.ndim:
             raise ValueError(f"LogPosterior: {len(priors)} priors for {space.ndim} sampled parameters")
         if tuple(terms.channels) != tuple(space.channels):
@@ -350,6 +357,9 @@ class LogPosterior:
         keep, w = terms.keep[rows], terms.w[rows]
         masked = not bool(keep.all())
         unit_weights = bool(np.all(w[keep] == 1.0))
+        p = 2 + 2 * space.n_channels
+        offset, adjust = (np.zeros(p), np.eye(p)) if adjustment is None else adjustment
+        self.adjustment = (np.asarray(offset, float), np.asarray(adjust, float))
         with jax.enable_x64(True):
             f64 = jnp.float64
             scale_fixed = np.full(space.n_channels, 1.0 if noise.sampled else float(noise.scale))
@@ -363,6 +373,8 @@ class LogPosterior:
                 theta_fixed=jnp.asarray(space.theta_fixed, f64),
                 scale_fixed=jnp.asarray(scale_fixed, f64),
                 prior_params=jnp.asarray(prior_params, f64).reshape(space.ndim, 2),
+                adjust_offset=jnp.asarray(self.adjustment[0], f64),
+                adjust=jnp.asarray(self.adjustment[1], f64),
             )
         self._fn = _compiled(
             space.n_channels,
@@ -375,9 +387,11 @@ class LogPosterior:
             space.coated,
             masked,
             unit_weights,
+            noise.loss,
+            space.linear,
         )
         self.spec = ModelSpec(
-            n_channels=space.n_channels, fresnel=space.fresnel, coated=space.coated, loss="l2"
+            n_channels=space.n_channels, fresnel=space.fresnel, coated=space.coated, loss=noise.loss
         )
 
     @property
@@ -425,7 +439,8 @@ class LogPosterior:
         return c["log_prior_terms"].sum(axis=-1) + c["log_likelihood"]
 
     def model_values(self, theta: np.ndarray) -> np.ndarray:
-        """Model values (rows, C) in 1/sr at the full model vector ``theta`` (P,), for :attr:`rows`."""
+        """Model values (rows, C) in 1/sr at the full model vector ``theta`` (P,), for :attr:`rows`
+        (the model's own ``theta``, without the curvature adjustment)."""
         with jax.enable_x64(True):
             return np.asarray(_model_values(self.spec, jnp.asarray(theta, jnp.float64), self.data.geom))
 

@@ -3,10 +3,22 @@
 ``y`` is the measured value, ``f`` the model, both in 1/sr; ``s_i`` the per-sample scale (1 unless
 the table carries standard deviations); ``sigma`` the noise scale.
 
-- ``lognormal`` (default): multiplicative noise, ``ln y = ln f + sigma s_i e``, ``e ~ N(0, 1)``.
-  This is how gonioreflectometer errors behave (a relative error that holds from the diffuse
-  floor to the specular peak). With table sigma, ``s_i = sigma_table_i / y_i`` (the first-order
-  standard deviation of ``ln y``).
+- ``loss`` (default): the least-squares fit's own residuals ``r_i`` (:mod:`brdf_fit.losses`, the
+  function :func:`brdf_fit.fit` minimises; ``log`` by default) are ``N(0, sigma^2)``, with
+  ``sigma`` sampled per channel. With flat priors its mode is the least-squares optimum, so the
+  posterior describes the fit the user got. It is not a model of the instrument: on real
+  measurements the residuals are heteroscedastic (multiplicative noise in the log metric) and
+  dominated by the model's misfit, so the likelihood's curvature is adjusted to the sandwich
+  covariance of the fit (:mod:`brdf_fit.posterior.adjustment`), which stays right there.
+
+The three models below describe the measurement noise and assume the Cook-Torrance model is
+right (the scatter is noise alone); their posteriors are narrower than the sandwich where the
+model misfits, and their mode is not the least-squares fit.
+
+- ``lognormal``: multiplicative noise, ``ln y = ln f + sigma s_i e``, ``e ~ N(0, 1)``,
+  the way a gonioreflectometer's errors behave when the model is exact (a relative error from
+  the diffuse floor to the specular peak). With table sigma, ``s_i = sigma_table_i / y_i`` (the
+  first-order standard deviation of ``ln y``).
 - ``gaussian``: additive, ``y = f + sigma s_i e``; ``sigma`` in 1/sr, or with table sigma
   ``s_i = sigma_table_i`` and ``sigma`` a dimensionless multiplier.
 - ``student-t``: ``ln y = ln f + sigma s_i t_nu`` with ``nu`` fixed (4 by default): the
@@ -19,6 +31,8 @@ channels differ in relative scatter (a channel near 0 is far noisier in ``ln y``
 
 References
 ----------
+- Chandler, R. E. & Bate, S. 2007. "Inference for clustered data using the independence
+  loglikelihood". Biometrika 94(1), 167-183 (the curvature adjustment of the ``loss`` model).
 - Limpert, E., Stahel, W. A. & Abbt, M. 2001. "Log-normal distributions across the sciences".
   BioScience 51(5) (multiplicative errors).
 - Lange, K. L., Little, R. J. A. & Taylor, J. M. G. 1989. "Robust statistical modeling using the
@@ -32,11 +46,13 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from ..errors import BRDFFitError
+from ..losses import LOSSES
 from .priors import LogUniform, Prior
 
-__all__ = ["NOISE_KINDS", "Gaussian", "LogNormal", "NoiseModel", "StudentT", "as_noise"]
+__all__ = ["NOISE_KINDS", "FitLoss", "Gaussian", "LogNormal", "NoiseModel", "StudentT", "as_noise"]
 
-NOISE_KINDS = ("lognormal", "gaussian", "student-t")
+#: The default first; the others are measurement-noise models.
+NOISE_KINDS = ("loss", "lognormal", "gaussian", "student-t")
 
 
 @dataclass(frozen=True)
@@ -45,7 +61,7 @@ class NoiseModel:
 
     Parameters
     ----------
-    kind : {"lognormal", "gaussian", "student-t"}
+    kind : {"loss", "lognormal", "gaussian", "student-t"}
     scale : None, "sample" or float
         None: sampled, or 1 when the table has sigma (and ``use_table_sigma``). A float fixes it.
     per_channel : bool or None
@@ -54,14 +70,23 @@ class NoiseModel:
     nu : float
         Degrees of freedom of the Student-t model (> 0, fixed).
     use_table_sigma : bool
-        Use the table's per-sample standard deviations when it has them.
+        Use the table's per-sample standard deviations when it has them (not for ``"loss"``,
+        whose residuals are the fit's, which ignores them too).
+    loss : str
+        The fit's loss whose residuals the ``"loss"`` model describes (:data:`brdf_fit.LOSSES`).
+    adjust : bool
+        ``"loss"`` only: adjust the curvature to the sandwich covariance (the default); False
+        samples the plain Gaussian likelihood of the residuals (right only for homoscedastic,
+        independent residuals).
     """
 
-    kind: str = "lognormal"
+    kind: str = "loss"
     scale: float | str | None = None
     per_channel: bool | None = None
     nu: float = 4.0
     use_table_sigma: bool = True
+    loss: str = "log"
+    adjust: bool = True
 
     def __post_init__(self) -> None:
         if self.kind not in NOISE_KINDS:
@@ -78,11 +103,20 @@ class NoiseModel:
             object.__setattr__(self, "scale", v)
         if not (math.isfinite(float(self.nu)) and float(self.nu) > 0):
             raise BRDFFitError(f"Student-t nu = {self.nu!r} is impossible: expected a number > 0")
+        if self.loss not in LOSSES:
+            raise BRDFFitError(f"noise loss {self.loss!r} is unknown; expected one of {', '.join(LOSSES)}")
+        if self.kind == "loss":
+            object.__setattr__(self, "use_table_sigma", False)
 
     @property
     def log_space(self) -> bool:
         """True for the models of ``ln y`` (lognormal, student-t)."""
-        return self.kind != "gaussian"
+        return self.kind in ("lognormal", "student-t")
+
+    @property
+    def measurement(self) -> bool:
+        """True for the measurement-noise models (which assume the model is right)."""
+        return self.kind != "loss"
 
     def resolved(self, table_has_sigma: bool, n_channels: int = 1) -> NoiseModel:
         """The same model made concrete for a table: ``scale`` ("sample" or a float),
@@ -109,12 +143,20 @@ class NoiseModel:
         """The fall-back prior of ``sigma`` for this model (module docstring of ``priors``)."""
         if self.use_table_sigma:
             return LogUniform(0.01, 100.0)  # a multiplier of the table's sigma
+        if self.kind == "loss":
+            return LogUniform(1e-8, 1e4)  # in the loss's units (dimensionless for log, 1/sr for l2)
         if self.log_space:
             return LogUniform(1e-4, 10.0)  # relative error
         return LogUniform(1e-6, 1e3)  # 1/sr
 
     def describe(self) -> str:
         what = {
+            "loss": f"the fit's '{self.loss}' residuals r ~ N(0, sigma^2)"
+            + (
+                ", curvature adjusted to the sandwich covariance (Chandler & Bate 2007)"
+                if self.adjust
+                else ""
+            ),
             "lognormal": "log-normal (multiplicative): ln y = ln f + sigma s_i e, e ~ N(0, 1)",
             "gaussian": "Gaussian (additive): y = f + sigma s_i e, e ~ N(0, 1)",
             "student-t": f"Student-t on ln y: ln y = ln f + sigma s_i t, t ~ t(nu = {self.nu:g})",
@@ -136,14 +178,27 @@ class NoiseModel:
             "per_channel": self.per_channel,
             "nu": self.nu if self.kind == "student-t" else None,
             "use_table_sigma": self.use_table_sigma,
+            "loss": self.loss if self.kind == "loss" else None,
+            "adjust": self.adjust if self.kind == "loss" else None,
             "description": self.describe(),
         }
+
+
+def FitLoss(
+    loss: str = "log",
+    scale: float | str | None = None,
+    *,
+    per_channel: bool | None = None,
+    adjust: bool = True,
+) -> NoiseModel:
+    """The fit's own residuals of ``loss``, Gaussian with a sampled scale (the default)."""
+    return NoiseModel("loss", scale, per_channel, loss=loss, adjust=adjust)
 
 
 def LogNormal(
     scale: float | str | None = None, *, per_channel: bool | None = None, use_table_sigma: bool = True
 ) -> NoiseModel:
-    """Multiplicative log-normal noise (the default)."""
+    """Multiplicative log-normal measurement noise (assumes the model is right)."""
     return NoiseModel("lognormal", scale, per_channel, use_table_sigma=use_table_sigma)
 
 
@@ -166,7 +221,7 @@ def StudentT(
 
 
 def as_noise(noise: NoiseModel | str | None) -> NoiseModel:
-    """``posterior(noise=...)``: a :class:`NoiseModel`, a kind name, or None (log-normal)."""
+    """``posterior(noise=...)``: a :class:`NoiseModel`, a kind name, or None (the fit's loss)."""
     if noise is None:
         return NoiseModel()
     if isinstance(noise, NoiseModel):

@@ -8,11 +8,13 @@ is not a Cook-Torrance dielectric and are flat over everything else.
 ==========  ==============================  ===================================================
 parameter   default                         why
 ==========  ==============================  ===================================================
-``m``       ``LogUniform(0.001, 2)``        Beckmann RMS slope: scale-free between a mirror at
-                                            the instruments' resolution and a matte surface
-``n``       ``Uniform(1, 4)``               dielectrics from air-like to high-index coatings
-                                            (water 1.33, glass 1.5, rutile 2.6-2.9); ``n = 1``
-                                            means no Fresnel reflection at all
+``m``       ``LogUniform(1e-4, 2)``         Beckmann RMS slope: scale-free between a mirror
+                                            below the fit's first grid point (5e-4) and the
+                                            fit's bound on a matte surface
+``n``       ``Uniform(1, 20)``              every index the fit reaches: its start grid ends at
+                                            10, and where n and Ks trade off (no grazing data)
+                                            its optimum can lie beyond (``n = 1``: no Fresnel
+                                            reflection at all)
 ``kd[c]``   ``Uniform(0, 5)``               non-negative; ``kd <= 1`` for a passive surface,
                                             room left for uncalibrated data
 ``ks[c]``   ``Uniform(0, 5)``               non-negative, as ``kd``; the bound also keeps
@@ -48,7 +50,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
+from ..diagnostics import FitWarning
 from ..errors import BRDFFitError
+from ..init import DEFAULT_N_GRID
 from ..inputs import M_MAX
 
 __all__ = [
@@ -61,9 +65,16 @@ __all__ = [
     "Priors",
     "Uniform",
     "base_name",
+    "prior_warnings",
 ]
 
 _LOG_2PI = math.log(2.0 * math.pi)
+#: The upper end of the default prior of n: twice the end of the fit's start grid.
+N_PRIOR_MAX = 2.0 * max(DEFAULT_N_GRID)
+#: Prior mass inside the posterior's 90 % interval above which the posterior "is its prior".
+PRIOR_DOMINATED_MASS = 0.5
+#: A mode closer to a prior bound than this many posterior sd lies "on the bound".
+BOUND_SD = 0.1
 
 #: The parameter's own domain (lower, upper), open at both ends: what the model accepts.
 DOMAINS: dict[str, tuple[float, float]] = {
@@ -313,8 +324,8 @@ class HalfNormal(Prior):
 
 #: The weakly informative defaults of the module docstring, by base name.
 DEFAULT_PRIORS: dict[str, Prior] = {
-    "m": LogUniform(1e-3, M_MAX),
-    "n": Uniform(1.0, 4.0),
+    "m": LogUniform(1e-4, M_MAX),
+    "n": Uniform(1.0, N_PRIOR_MAX),
     "kd": Uniform(0.0, 5.0),
     "ks": Uniform(0.0, 5.0),
     "sigma": LogUniform(1e-4, 10.0),
@@ -425,3 +436,46 @@ def as_priors(priors: Priors | Mapping[str, Prior] | None) -> Priors:
     raise BRDFFitError(
         f"priors must be a Priors, a dict of name -> Prior, or None; got {type(priors).__name__}"
     )
+
+
+def prior_warnings(
+    stats: Any, priors: list[Prior], names: list[str], mode: np.ndarray | None = None
+) -> list[FitWarning]:
+    """Named warnings where the priors, not the data, shape the posterior.
+
+    - ``posterior_is_prior``: the prior gives more than :data:`PRIOR_DOMINATED_MASS` of its mass to
+      the posterior's 90 % interval: the data hardly narrowed it (acryl's n without grazing data).
+    - ``mode_at_prior_bound``: the mode (or the median without one) lies within :data:`BOUND_SD`
+      posterior sd of a bound of the prior that is not the parameter's own domain (``kd = 0`` is
+      physics, ``n = 4`` a choice): the prior cuts the posterior there, widen it.
+    """
+    out: list[FitWarning] = []
+    for k, (name, prior) in enumerate(zip(names, priors, strict=True)):
+        lo, hi = stats.interval(name)
+        sd = float(stats.sd[k])
+        mass = prior.mass_between(lo, hi)
+        if np.isfinite(mass) and mass > PRIOR_DOMINATED_MASS:
+            out.append(
+                FitWarning(
+                    "posterior_is_prior",
+                    f"the posterior of {name} is essentially its prior {prior.describe()}: the prior puts "
+                    f"{100 * mass:.0f} % of its mass inside the posterior's 90 % interval "
+                    f"[{lo:.4g}, {hi:.4g}]; "
+                    "the data do not determine it (hold it with fixed=..., --fix, or give an informative "
+                    "prior)",
+                )
+            )
+        centre = float(mode[k]) if mode is not None else float(stats.quantiles[1, k])
+        d_lo, d_hi = DOMAINS.get(base_name(name), (-math.inf, math.inf))
+        p_lo, p_hi = prior.support()
+        for bound, own in ((p_lo, d_lo), (p_hi, d_hi)):
+            if math.isfinite(bound) and bound != own and abs(centre - bound) <= BOUND_SD * sd:
+                out.append(
+                    FitWarning(
+                        "mode_at_prior_bound",
+                        f"the mode of {name} = {centre:.6g} lies on the bound {bound:g} of its prior "
+                        f"{prior.describe()}: the prior, not the data, cuts the posterior there; widen it "
+                        "(priors=Priors(...)) or check the fit",
+                    )
+                )
+    return out

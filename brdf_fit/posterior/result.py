@@ -69,6 +69,11 @@ class Posterior:
     start: np.ndarray | None = None
     warnings: tuple[FitWarning, ...] = ()
     log_posterior: Any = field(default=None, repr=False)
+    #: the curvature adjustment of the ``loss`` likelihood (None for the measurement-noise models)
+    adjustment: Any = None
+    #: :class:`~brdf_fit.posterior.checks.PosteriorChecks` (predictive check, residual structure,
+    #: block bootstrap), None where they were not run
+    checks: Any = None
 
     # ----------------------------------------------------------------- samples
     @property
@@ -142,7 +147,17 @@ class Posterior:
                 f"{ex.get('below_horizon', 0)} sample(s) below the horizon"
             )
         lines += ["", self.stats.table(), "", "correlation:", self.stats.correlation_table(), ""]
+        if self.adjustment is not None and self.adjustment.names:
+            ratio = ", ".join(
+                f"{n} x{r:.2f}" for n, r in zip(self.adjustment.names, self.adjustment.sd_ratio, strict=True)
+            )
+            lines.append(
+                "width adjusted to the fit's sandwich covariance (sd relative to the plain residual "
+                f"likelihood): {ratio}"
+            )
         lines += ["diagnostics:", self.diagnostics.table()]
+        if self.checks is not None:
+            lines += ["", self.checks.table()]
         if self.laplace is not None:
             lines += ["", "Laplace approximation of the least-squares fit vs MCMC:", self.laplace.table()]
         if self.laplace_mode is not None:
@@ -171,6 +186,8 @@ class Posterior:
             "diagnostics": self.diagnostics.to_dict(),
             "laplace": None if self.laplace is None else self.laplace.to_dict(),
             "laplace_at_mode": None if self.laplace_mode is None else self.laplace_mode.to_dict(),
+            "adjustment": None if self.adjustment is None else self.adjustment.to_dict(),
+            "checks": None if self.checks is None else self.checks.to_dict(),
             "excluded": dict(self.excluded),
             "seed": self.seed,
             "wall_time_s": round(float(self.wall_time), 3),
@@ -195,6 +212,15 @@ class Posterior:
         return atomic_write_text(path, text, force=overwrite)
 
     # ----------------------------------------------------------------- plots
+    def fit_values(self) -> list[float | None]:
+        """The least-squares fit's value of each sampled parameter (None where it has none: sigma)."""
+        fr = self.fit_result
+        if fr is None or getattr(fr, "theta", None) is None:
+            return [None] * len(self.names)
+        theta = np.asarray(fr.theta, float)
+        fit_names = list(fr.parameter_names)
+        return [float(theta[fit_names.index(n)]) if n in fit_names else None for n in self.names]
+
     def corner(
         self,
         path: str | os.PathLike | None = None,
@@ -202,10 +228,12 @@ class Posterior:
         force: bool = False,
         truths: Any = None,
         laplace: bool = True,
+        fit: bool = True,
     ):
         """Corner plot (PNG at ``path`` if given) with the fit's Laplace approximation overlaid.
 
-        ``truths``: a :class:`~brdf_fit.CookTorrance` or a dict name -> value to mark.
+        ``truths``: a :class:`~brdf_fit.CookTorrance` or a dict name -> value to mark. ``fit``: mark
+        the least-squares fit the walkers started from (:meth:`fit_values`).
         """
         from .plots import corner_plot
 
@@ -220,10 +248,26 @@ class Posterior:
             else:
                 t = [truths.get(n) for n in self.names]
         lap = self.laplace.laplace if (laplace and self.laplace is not None) else None
-        return corner_plot(self.samples(), self.names, truths=t, laplace=lap, path=path, force=force)
+        f = self.fit_values() if fit else None
+        if f is not None and all(v is None for v in f):
+            f = None
+        return corner_plot(self.samples(), self.names, truths=t, fit=f, laplace=lap, path=path, force=force)
 
     def trace(self, path: str | os.PathLike | None = None, *, force: bool = False):
         """Trace plot of every walker (PNG at ``path`` if given), burn-in shaded."""
         from .plots import trace_plot
 
         return trace_plot(self.chain, self.names, burn_in=self.burn_in, path=path, force=force)
+
+    def predictive(self, path: str | os.PathLike | None = None, *, force: bool = False):
+        """The posterior predictive check (:func:`~brdf_fit.posterior.plots.predictive_plot`) of
+        :attr:`checks`: the share inside the band per incidence angle and the fit's residuals."""
+        from ..errors import BRDFFitError
+        from .plots import predictive_plot
+
+        if self.checks is None:
+            raise BRDFFitError(
+                "Posterior.predictive: this posterior has no checks (it was sampled with run_checks=False, "
+                "or the checks could not be run); run brdf_fit.posterior(..., run_checks=True)"
+            )
+        return predictive_plot(self.checks, path, force=force)

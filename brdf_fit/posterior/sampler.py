@@ -1,16 +1,20 @@
 """``posterior()``: emcee's ensemble sampler on the Cook-Torrance posterior of a BRDF table.
 
-1. The least-squares fit (:func:`brdf_fit.fit`) is run first unless given, with weights that make
-   its residuals the likelihood's standardised residuals to first order (so its covariance is the
-   Laplace approximation of the same likelihood).
+1. The least-squares fit (:func:`brdf_fit.fit`) is run first unless given, as ``brdf-fit fit``
+   runs it. The default likelihood is built from that fit's own residuals, its curvature adjusted
+   to the fit's sandwich covariance (:mod:`~brdf_fit.posterior.adjustment`), so that its mode is
+   the least-squares optimum and its width the fit's uncertainty.
 2. The walkers start in a small ball in the sampling space (:mod:`~brdf_fit.posterior.space`)
    around the mode of the posterior, found from the fit (:mod:`~brdf_fit.posterior.start`).
 3. Before any sampling, specific errors in the style of emcee: too few walkers, an impossible
    prior, a NaN or zero initial probability (naming the walker, the parameter and the term).
 4. ``emcee.EnsembleSampler(vectorize=True)`` calls the jitted float64 log-probability of
    :mod:`~brdf_fit.posterior.likelihood` once per half-ensemble. Chains can go to an HDF5 file
-   (emcee's ``HDFBackend``) and be continued from it (``resume=True``).
-5. Diagnostics, summaries and the comparison with the Laplace approximation.
+   (emcee's ``HDFBackend``) and be continued from it (``resume=True``). By default the chain
+   grows until its own criteria hold (:data:`STOP_CODES` absent: at least 50 tau, split R-hat
+   <= 1.01, bulk and tail ESS >= 400 for every parameter), up to ``max_steps``.
+5. Diagnostics, summaries, the comparison with the Laplace approximation, and the checks of
+   :mod:`~brdf_fit.posterior.checks` (posterior predictive, residual structure, block bootstrap).
 
 References
 ----------
@@ -27,6 +31,7 @@ import json
 import os
 import time
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -40,23 +45,37 @@ from ..inputs import prepare_table
 from ..models import CookTorrance
 from ..result import FitResult
 from ..transforms import params_to_vector
+from .adjustment import sandwich_adjustment
 from .backend import check_backend, open_backend, stored_nwalkers
-from .diagnostics import chain_diagnostics
+from .checks import posterior_checks
+from .diagnostics import TAU_FACTOR, chain_diagnostics
 from .laplace import compare_laplace, laplace_from_fit
 from .likelihood import LogPosterior, prepare_likelihood
 from .noise import NoiseModel, as_noise
-from .priors import Prior, Priors, as_priors
+from .priors import Prior, Priors, as_priors, prior_warnings
 from .result import Posterior
 from .space import SamplingSpace
 from .start import ball, constrained_values, initial_walkers, refine_at_mode, start_from
 from .summary import summarize
 
-__all__ = ["DEFAULT_NSTEPS", "MAX_CHAIN_BYTES", "default_nwalkers", "posterior"]
+__all__ = [
+    "DEFAULT_MAX_STEPS",
+    "MAX_CHAIN_BYTES",
+    "STOP_CODES",
+    "default_moves",
+    "default_nwalkers",
+    "posterior",
+]
 
 #: The largest chain (positions and log-probabilities, float64) a run may store.
 MAX_CHAIN_BYTES = 4 * 2**30
 
-DEFAULT_NSTEPS = 2000
+#: The cap of a run that continues until its own criteria hold (``nsteps=None``).
+DEFAULT_MAX_STEPS = 20_000
+#: Diagnostics that keep such a run going (:mod:`~brdf_fit.posterior.diagnostics`).
+STOP_CODES = ("chain_too_short", "rhat_high", "ess_low")
+#: Steps before the first check of the criteria; later checks come after every further 25 %.
+FIRST_CHECK = 500
 
 
 class InterruptibleLogProb:
@@ -79,6 +98,24 @@ class InterruptibleLogProb:
             except KeyboardInterrupt:
                 self.interrupted = True
         return np.full(np.shape(u)[0], -np.inf)
+
+
+def default_moves() -> list[tuple[Any, float]]:
+    """Differential-evolution proposals, 80 % ``DEMove`` and 20 % ``DESnookerMove``.
+
+    The posterior of a fit is close to a correlated Gaussian; on it these proposals decorrelate
+    about three times faster than emcee's default stretch move (measured on krylon_blue, Y: an
+    integrated autocorrelation time of 20 steps instead of 60), and the split R-hat <= 1.01 of
+    every walker, which needs about 100 tau, is reached in a third of the steps.
+
+    References: ter Braak, C. J. F. 2006. "A Markov Chain Monte Carlo version of the genetic
+    algorithm Differential Evolution". Statistics and Computing 16(3); ter Braak & Vrugt 2008,
+    "Differential Evolution Markov Chain with snooker updater and fewer chains", Statistics and
+    Computing 18(4); emcee documentation, "Using different moves".
+    """
+    import emcee
+
+    return [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
 
 
 def default_nwalkers(ndim: int) -> int:
@@ -115,7 +152,8 @@ def posterior(
     priors: Priors | Mapping[str, Prior] | None = None,
     noise: NoiseModel | str | None = None,
     nwalkers: int | None = None,
-    nsteps: int = DEFAULT_NSTEPS,
+    nsteps: int | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
     seed: int | None = 0,
     backend_path: str | os.PathLike | None = None,
     resume: bool = False,
@@ -127,6 +165,8 @@ def posterior(
     burn_in: int | None = None,
     thin: int | None = None,
     find_mode: bool = True,
+    run_checks: bool = True,
+    moves: Any = None,
 ) -> Posterior:
     """Sample the posterior of the Cook-Torrance parameters (and the noise scale) of a table.
 
@@ -139,12 +179,18 @@ def posterior(
         :class:`FitResult` also provides the Laplace approximation; a CookTorrance is a start only.
     priors : Priors or dict, optional
         Overrides of :data:`~brdf_fit.posterior.priors.DEFAULT_PRIORS` (printed with the results).
-    noise : NoiseModel or {"lognormal", "gaussian", "student-t"}
-        The likelihood; log-normal with its scale sampled by default.
+    noise : NoiseModel or {"loss", "lognormal", "gaussian", "student-t"}
+        The likelihood. ``"loss"`` (default, :func:`~brdf_fit.posterior.noise.FitLoss`): the fit's
+        own ``log`` residuals with a scale sampled per channel and the sandwich-adjusted curvature.
+        The others are measurement-noise models that assume the model is right.
     nwalkers : int, optional
         At least ``2 ndim``; default ``max(4 ndim, 24)``.
-    nsteps : int
-        Steps of every walker (on ``resume``: steps added to the stored chain).
+    nsteps : int, optional
+        Steps of every walker (on ``resume``: steps added to the stored chain). None (default):
+        continue until the chain's own criteria hold (:data:`STOP_CODES` absent), at most
+        ``max_steps`` steps (then the warning ``max_steps_reached``).
+    max_steps : int
+        The cap of such a run.
     seed : int or None
         Seeds the starting ball and emcee's generator (the same seed gives the same chain).
     backend_path : path, optional
@@ -153,7 +199,7 @@ def posterior(
         Continue the chain stored at ``backend_path``, or replace the file; without either an
         existing file is an error.
     progress : bool or str
-        emcee's tqdm progress bar (``"notebook"`` for Jupyter).
+        A tqdm progress bar on stderr (``"notebook"`` for Jupyter).
     fixed : dict, optional
         Parameters held at given values (``{"n": 1.5}``), as in :func:`brdf_fit.fit`.
     fresnel, coated
@@ -163,6 +209,12 @@ def posterior(
     find_mode : bool
         Start the walkers at the mode of the posterior (BFGS from the least-squares start), which
         also gives :attr:`Posterior.laplace_mode`; False starts them at the least-squares optimum.
+    moves : emcee move(s), optional
+        Default :func:`default_moves` (differential evolution); ``emcee.moves.StretchMove()`` is
+        emcee's own default.
+    run_checks : bool
+        The posterior predictive check, the residual-structure test and the block bootstrap of
+        :mod:`~brdf_fit.posterior.checks` (:attr:`Posterior.checks`).
 
     Returns
     -------
@@ -178,8 +230,12 @@ def posterior(
     t_start = time.perf_counter()
     emcee = require("emcee", "posterior()")
     require("arviz", "posterior()")  # the diagnostics, after sampling: checked before it
-    if not isinstance(nsteps, int | np.integer) or isinstance(nsteps, bool) or nsteps < 1:
-        raise BRDFFitError(f"posterior: nsteps = {nsteps!r} must be a positive integer")
+    for what, v in (("nsteps", nsteps), ("max_steps", max_steps)):
+        if v is None and what == "nsteps":
+            continue
+        if not isinstance(v, int | np.integer) or isinstance(v, bool) or v < 1:
+            raise BRDFFitError(f"posterior: {what} = {v!r} must be a positive integer")
+    length = int(max_steps if nsteps is None else nsteps)
     if backend_path is not None and Path(backend_path).exists() and not (resume or force):
         check_backend(Path(backend_path), 0, 0, "", resume, force)  # the error, before any fitting
     if resume and not (backend_path is not None and Path(backend_path).exists()):
@@ -212,6 +268,7 @@ def posterior(
         scale_names=noise_m.scale_names(tuple(channels)),
         fresnel=params.fresnel,
         coated=params.coated,
+        linear=noise_m.kind == "loss",  # near-Gaussian in theta itself (space.py)
     )
     names = space.names
     ndim = space.ndim
@@ -236,10 +293,10 @@ def posterior(
         )
     # emcee keeps every walker's position and log-probability of every step (in memory, or in
     # the HDF5 file): refuse a run whose chain alone would not fit, before it starts.
-    chain_bytes = 8 * int(nwalkers) * int(nsteps) * (ndim + 1)
+    chain_bytes = 8 * int(nwalkers) * length * (ndim + 1)
     if chain_bytes > MAX_CHAIN_BYTES:
         raise BRDFFitError(
-            f"posterior: {nwalkers} walkers x {nsteps} steps x {ndim + 1} values would store "
+            f"posterior: {nwalkers} walkers x {length} steps x {ndim + 1} values would store "
             f"{chain_bytes / 2**30:.1f} GiB of chain (at most {MAX_CHAIN_BYTES / 2**30:.0f} GiB); use fewer "
             "walkers or steps"
         )
@@ -259,7 +316,13 @@ def posterior(
     if backend_path is not None:
         previous = check_backend(Path(backend_path), nwalkers, ndim, fingerprint, resume, force)
 
-    log_post = LogPosterior(terms, space, prior_list)
+    fit_scores = adjustment = None
+    if fr is not None:  # the fit's scores: the adjustment, and the block bootstrap for every model
+        at_bound = np.array([fr.held.get(k) == "bound" for k in fr.parameter_names])
+        fit_scores = sandwich_adjustment(terms, space, theta_start, at_bound)
+        if noise_m.kind == "loss" and noise_m.adjust:
+            adjustment = fit_scores
+    log_post = LogPosterior(terms, space, prior_list, None if adjustment is None else adjustment.as_pair())
     scale_hat = log_post.scale_estimate(theta_start) if space.scale_names else np.zeros(0)
 
     # ---- where the walkers start: a ball around the posterior's mode (or the fit), checked
@@ -276,7 +339,14 @@ def posterior(
         backend = open_backend(Path(backend_path), nwalkers, ndim, fingerprint, names, previous)
 
     guarded = InterruptibleLogProb(log_post)
-    sampler = emcee.EnsembleSampler(nwalkers, ndim, guarded, vectorize=True, backend=backend)
+    sampler = emcee.EnsembleSampler(
+        nwalkers,
+        ndim,
+        guarded,
+        vectorize=True,
+        backend=backend,
+        moves=default_moves() if moves is None else moves,
+    )
     log_post.n_calls = log_post.n_evaluations = log_post.nan_count = 0  # count the sampling alone
     t0 = time.perf_counter()
     with backend.session() if backend is not None else contextlib.nullcontext():
@@ -284,9 +354,7 @@ def posterior(
             state = sampler.get_last_sample()
         else:
             state = emcee.State(u0, log_prob=lp0, random_state=np.random.RandomState(seed).get_state())
-        for _ in sampler.sample(state, iterations=int(nsteps), progress=progress):  # run_mcmc's loop
-            if guarded.interrupted:
-                raise KeyboardInterrupt  # between steps: the stored chain ends at a whole step
+        converged = _run_chain(sampler, state, guarded, space, names, length, nsteps is None, progress)
         sampling_time = time.perf_counter() - t0
     chain_u = sampler.get_chain()  # after the session: every buffered step is in the file
     log_prob = sampler.get_log_prob()
@@ -326,7 +394,17 @@ def posterior(
                 f"{noise_m.kind} likelihood (multiplicative noise cannot produce them)",
             )
         )
-    return Posterior(
+    if not converged:
+        start_warnings.append(
+            FitWarning(
+                "max_steps_reached",
+                f"the chain reached max_steps = {max_steps} (--max-steps) before its criteria held "
+                "(50 tau, split R-hat <= 1.01, ESS >= 400); the summaries below say which failed. Continue "
+                "it with resume=True (--resume) or raise the cap",
+            )
+        )
+    start_warnings += prior_warnings(stats, prior_list, names, None if mode is None else mode.mean)
+    post = Posterior(
         names=tuple(names),
         chain=chain,
         log_prob=np.asarray(log_prob),
@@ -345,4 +423,67 @@ def posterior(
         start=centre,
         warnings=tuple(start_warnings) + diag.warnings,
         log_posterior=log_post,
+        adjustment=adjustment,
     )
+    if not run_checks:
+        return post
+    checks = posterior_checks(post, fit_scores, seed=seed)
+    return replace(
+        post, checks=checks, warnings=post.warnings + checks.warnings, wall_time=time.perf_counter() - t_start
+    )
+
+
+def _progress_bar(progress: bool | str, total: int, initial_note: str) -> Any:
+    if not progress:
+        return None
+    if progress == "notebook":
+        from tqdm.notebook import tqdm
+    else:
+        from tqdm import tqdm
+    return tqdm(total=total, unit="step", desc="posterior", postfix=initial_note, leave=False)
+
+
+def _run_chain(
+    sampler: Any,
+    state: Any,
+    guarded: InterruptibleLogProb,
+    space: SamplingSpace,
+    names: list[str],
+    length: int,
+    until_converged: bool,
+    progress: bool | str,
+) -> bool:
+    """Advance the chain ``length`` steps, or until :data:`STOP_CODES` are absent; True if they are
+    (or the length was fixed). The criteria are checked after :data:`FIRST_CHECK` steps and then
+    after every further 25 % (each check costs about as much as a few dozen steps)."""
+    bar = _progress_bar(progress, length, "criteria checked at 500 steps" if until_converged else "")
+    done, next_check = 0, min(FIRST_CHECK, length)
+    try:
+        while done < length:
+            n = (next_check if until_converged else length) - done
+            for new_state in sampler.sample(state, iterations=n):
+                state = new_state  # the next chunk continues from the last state
+                if guarded.interrupted:
+                    raise KeyboardInterrupt  # between steps: the stored chain ends at a whole step
+                if bar is not None:
+                    bar.update(1)
+            done += n
+            if until_converged:
+                total = sampler.iteration
+                chain = constrained_values(space, sampler.get_chain())
+                accepted = np.asarray(sampler.backend.accepted, dtype=float)
+                diag = chain_diagnostics(chain, accepted, names)
+                missing = sorted(set(diag.warning_codes) & set(STOP_CODES))
+                if not missing:
+                    return True
+                # the next check after 25 % more steps, and not before 50 tau (a chain shorter
+                # than that cannot pass)
+                tau = float(np.nanmax(diag.tau)) if np.any(np.isfinite(diag.tau)) else 0.0
+                need = int(1.05 * TAU_FACTOR * tau) - (total - done)
+                next_check = min(length, max(done + max(FIRST_CHECK // 2, total // 4), need))
+                if bar is not None:
+                    bar.set_postfix_str(f"{total} steps: still {', '.join(missing)}")
+    finally:
+        if bar is not None:
+            bar.close()
+    return not until_converged

@@ -10,6 +10,12 @@ Every map is of the form ``theta = a + exp(u)``, so the Jacobian is diagonal wit
 ``p(theta)`` becomes ``p(theta(u)) |det d theta / d u|`` on ``u`` (the change of variables):
 without it a flat prior on ``m`` would become a flat prior on ``log m``.
 
+With ``linear=True`` the model parameters are sampled as they are (``theta = u``, Jacobian 1;
+the priors' supports keep them in their domains) and only the noise scales through ``log``. The
+default likelihood is close to a Gaussian in ``theta`` itself (its curvature is the fit's
+sandwich), and a ``kd`` a few standard deviations from 0 would be strongly skewed in ``log kd``,
+which slows the ensemble sampler several-fold.
+
 References
 ----------
 - Stan Development Team, *Stan Reference Manual*, "Constraint transforms", "Lower bounded scalar".
@@ -49,6 +55,8 @@ class SamplingSpace:
         Sampled noise scales: ``()``, ``("sigma",)`` or ``("sigma[R]", ...)``.
     fresnel, coated
         The model variant (for :meth:`params`).
+    linear : bool
+        Sample the model parameters in their own units (module docstring).
     """
 
     channels: tuple[str, ...]
@@ -57,6 +65,7 @@ class SamplingSpace:
     scale_names: tuple[str, ...] = ("sigma",)
     fresnel: str = "exact"
     coated: bool = False
+    linear: bool = False
 
     def __post_init__(self) -> None:
         p = 2 + 2 * len(self.channels)
@@ -119,7 +128,7 @@ class SamplingSpace:
         """
         u = jnp.asarray(u)
         fixed = self.theta_fixed if theta_fixed is None else theta_fixed
-        theta = unconstrained_to_vector(self._u_full(u))
+        theta = self._u_full(u) if self.linear else unconstrained_to_vector(self._u_full(u))
         return jnp.where(jnp.asarray(self.free), theta, jnp.asarray(fixed, dtype=u.dtype))
 
     def scales(self, u: jax.Array) -> jax.Array:
@@ -139,7 +148,8 @@ class SamplingSpace:
         full vector with the held entries at 0 (so they add nothing); the scales add ``log sigma``.
         """
         u = jnp.asarray(u)
-        return self.transform.log_det_jacobian(self._u_full(u)) + jnp.sum(u[..., self.n_model :], axis=-1)
+        scales = jnp.sum(u[..., self.n_model :], axis=-1)
+        return scales if self.linear else self.transform.log_det_jacobian(self._u_full(u)) + scales
 
     # ------------------------------------------------------------------ inverse (numpy, one point)
     def unconstrained(self, values: np.ndarray) -> np.ndarray:
@@ -148,8 +158,23 @@ class SamplingSpace:
         full = np.broadcast_to(self.theta_fixed, (*values.shape[:-1], self.free.size)).copy()
         full[..., self.free_index] = values[..., : self.n_model]
         full = np.where(self.free, full, 2.0)  # held entries: any valid value, dropped below
-        u_model = np.asarray(vector_to_unconstrained(full))[..., self.free_index]
+        u_full = full if self.linear else np.asarray(vector_to_unconstrained(full))
+        u_model = u_full[..., self.free_index]
         return np.concatenate([u_model, np.log(values[..., self.n_model :])], axis=-1)
+
+    def offsets(self) -> np.ndarray:
+        """Lower ends ``a`` of the maps ``theta = a + exp(u)`` (ndim,): 1 for n, else 0; ``-inf``
+        for entries sampled linearly."""
+        off = np.where(np.arange(self.free.size) == 1, 1.0, 0.0)[self.free_index]
+        if self.linear:
+            off = np.full(self.n_model, -np.inf)
+        return np.concatenate([off, np.zeros(len(self.scale_names))])
+
+    def dvalues_du(self, values: np.ndarray) -> np.ndarray:
+        """``d theta / d u`` (diagonal, (..., ndim)) at sampled parameters in their own units."""
+        values = np.asarray(values, dtype=float)
+        off = self.offsets()
+        return np.where(np.isfinite(off), values - np.where(np.isfinite(off), off, 0.0), 1.0)
 
     def params(self, values: np.ndarray):
         """A :class:`~brdf_fit.CookTorrance` from sampled parameters in their own units (ndim,)."""

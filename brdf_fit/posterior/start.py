@@ -1,7 +1,7 @@
 """Where the walkers start, and the checks before any sampling.
 
-1. :func:`start_from`: the least-squares fit (given, run here with weights matched to the
-   likelihood, or a CookTorrance start), and which parameters are held.
+1. :func:`start_from`: the least-squares fit (given, or run here exactly as :func:`brdf_fit.fit`
+   runs it with the likelihood's loss), or a CookTorrance start, and which parameters are held.
 2. :func:`ball`: the centre inside every prior's support and a spread of :data:`BALL_FRACTION`
    times the fit's standard errors in the sampling space (:data:`BALL_DEFAULT` where unknown).
 3. :func:`refine_at_mode`: BFGS from there to the mode of the posterior itself (the least-squares
@@ -37,9 +37,7 @@ __all__ = [
     "ball",
     "constrained_values",
     "initial_walkers",
-    "matched_fit",
     "refine_at_mode",
-    "space_offsets",
     "start_from",
 ]
 
@@ -50,23 +48,16 @@ BALL_DEFAULT = 1e-2
 _BALL_LIMITS = (1e-6, 0.1)
 
 
-def matched_fit(
-    table: Any, terms: Any, fixed: Mapping[str, Any] | None, fresnel: str, coated: bool
-) -> FitResult:
-    """The least-squares fit whose Gauss-Newton covariance is the Laplace approximation of the likelihood.
+def user_fit(table: Any, loss: str, fixed: Mapping[str, Any] | None, fresnel: str, coated: bool) -> FitResult:
+    """The least-squares fit ``brdf-fit fit`` gives (same loss, options and numbers): the result
+    the posterior describes, and where its walkers start.
 
-    Gaussian noise: one weighted ``l2`` fit. Log models: a second fit reweighted with the first
-    one's model values (:meth:`~brdf_fit.posterior.likelihood.LikelihoodTerms.matched_weights`);
-    both calls have the same shapes, so the second reuses the first one's compiled solver.
+    The measurement-noise models start from it too; their mode, which is not the least-squares
+    optimum, is then found by :func:`refine_at_mode`.
     """
-    kw = {"loss": "l2", "covariance": "gauss-newton", "fresnel": fresnel, "coated": coated, "fixed": fixed}
-    fr = fit(table, weights=terms.matched_weights(), **kw)
-    if terms.noise.log_space and fr.params is not None:
-        fr2 = fit(table, weights=terms.matched_weights(fr.model_values), **kw)
-        if fr2.params is not None:
-            fr = fr2
+    fr = fit(table, loss=loss, fresnel=fresnel, coated=coated, fixed=fixed)
     if fr.params is None:
-        raise BRDFFitError(f"posterior: the least-squares start failed ({fr.status}: {fr.message})")
+        raise BRDFFitError(f"posterior: the least-squares fit failed ({fr.status}: {fr.message})")
     return fr
 
 
@@ -87,14 +78,16 @@ def start_from(
     fresnel: str | None,
     coated: bool | None,
 ) -> tuple[Any, CookTorrance, dict[int, float], bool]:
-    """``(fit_result or None, start params, held {index: value}, matched)``."""
+    """``(fit_result or None, start params, held {index: value}, matched)``; ``matched``: the fit
+    minimised this likelihood's residuals (the ``loss`` model with the fit's loss)."""
     channels = list(terms.channels)
     c = len(channels)
+    noise = terms.noise
     if fit_result is None:
-        fr = matched_fit(
-            table, terms, fixed, fresnel or "exact", bool(coated) if coated is not None else False
+        fr = user_fit(
+            table, noise.loss, fixed, fresnel or "exact", bool(coated) if coated is not None else False
         )
-        return fr, fr.params, held_from_fit(fr), True
+        return fr, fr.params, held_from_fit(fr), noise.kind == "loss"
     if isinstance(fit_result, FitResult):
         if fit_result.model != "cook-torrance":
             raise BRDFFitError(
@@ -111,7 +104,7 @@ def start_from(
             )
         held = held_from_fit(fit_result)
         held.update(parse_fixed(fixed, channels))
-        return fit_result, fit_result.params, held, False
+        return fit_result, fit_result.params, held, noise.kind == "loss" and fit_result.loss == noise.loss
     if isinstance(fit_result, CookTorrance):
         if fit_result.n_channels not in (1, c):
             raise BRDFFitError(f"posterior: the start has {fit_result.n_channels} channels, the table {c}")
@@ -173,7 +166,7 @@ def ball(
     if fit_result is not None:
         sd = np.asarray(fit_result.stderr_vector, float)[space.free_index]
         with np.errstate(invalid="ignore", divide="ignore"):
-            sd_u = sd / np.abs(centre[: space.n_model] - space_offsets(space)[: space.n_model])
+            sd_u = sd / np.abs(space.dvalues_du(centre)[: space.n_model])
         ok = np.isfinite(sd_u) & (sd_u > 0)
         spread[: space.n_model] = np.where(ok, BALL_FRACTION * sd_u, BALL_DEFAULT)
     if space.scale_names:
@@ -191,13 +184,12 @@ def refine_at_mode(
     """
     space = log_post.space
     mode = laplace_at_mode(log_post, centre)
-    offsets = space_offsets(space)
-    inside = bool(np.all(np.isfinite(mode.mean)) and np.all(mode.mean > offsets))
+    inside = bool(np.all(np.isfinite(mode.mean)) and np.all(mode.mean > space.offsets()))
     if not (inside and np.isfinite(mode.log_density)):
         return centre, spread, None, warnings
     centre = np.asarray(mode.mean, float)
     with np.errstate(invalid="ignore", divide="ignore"):
-        sd_u = mode.sd / np.abs(centre - offsets)
+        sd_u = mode.sd / np.abs(space.dvalues_du(centre))
     ok = np.isfinite(sd_u) & (sd_u > 0)
     spread = np.clip(np.where(ok, BALL_FRACTION * sd_u, spread), *_BALL_LIMITS)
     warnings = [w for w in warnings if w.code != "start_outside_prior"]  # the mode is inside
@@ -267,11 +259,6 @@ def initial_walkers(
             f"{'; '.join(why) or 'unknown cause'}"
         )
     return u0, lp0
-
-
-def space_offsets(space: SamplingSpace) -> np.ndarray:
-    """Lower ends of the sampled parameters' domains (``theta = offset + exp(u)``): 1 for n, else 0."""
-    return constrained_values(space, np.full(space.ndim, -np.inf))
 
 
 def constrained_values(space: SamplingSpace, u: np.ndarray) -> np.ndarray:

@@ -1,0 +1,325 @@
+"""Checks of a posterior against its data: is the scatter noise, or the model's misfit?
+
+- **Posterior predictive check** (Gelman, Meng & Stern 1996): replicated data from posterior
+  draws, ``r_rep = r(theta_s) + sigma_s e`` in the likelihood's residual space (for the default
+  likelihood, the fit's loss residuals). A measured value is inside the predictive band when 0
+  lies between the band's :data:`BAND` quantiles; the share inside is reported overall and per
+  ring of incidence angle. A share far from the band's level in some rings means the model
+  misses structure there, or that the noise is not the homoscedastic kind the likelihood assumed.
+- **Residual structure**: a sign test on the least-squares fit's residual and that of the nearest
+  sample (in outgoing direction) of the same incidence ring. Independent noise, symmetric but of
+  any spread (heteroscedastic, heavy-tailed), gives neighbours of the same sign half the time; a
+  smooth misfit of the lobe gives them more often. ``T = (n_same - n / 2) / sqrt(n / 4)`` over the
+  n neighbour pairs is about N(0, 1) for independent residuals (a runs test, Wald & Wolfowitz
+  1940); ``T >`` :data:`STRUCTURE_Z` raises the named warning ``residuals_structured``.
+- **Block bootstrap over incidence angles**: residuals of one ring are correlated, which no
+  per-sample sandwich sees. The estimating-function bootstrap (Hu & Kalbfleisch 2000) resamples
+  whole rings with replacement and takes one Gauss-Newton step from the fit,
+  ``theta_b = theta_hat + (sum_g c_g H_g)^-1 sum_g c_g s_g`` (``c_g`` the multinomial counts,
+  ``s_g, H_g`` the ring's score and curvature): the linearised refit of each resample, at no
+  refitting cost. Its 90 % interval widths are compared with the posterior's.
+
+References
+----------
+- Gelman, A., Meng, X.-L. & Stern, H. 1996. "Posterior predictive assessment of model fitness via
+  realized discrepancies". Statistica Sinica 6(4), 733-807.
+- Wald, A. & Wolfowitz, J. 1940. "On a test whether two samples are from the same population".
+  Annals of Mathematical Statistics 11(2) (the runs test).
+- Hu, F. & Kalbfleisch, J. D. 2000. "The estimating function bootstrap". Canadian Journal of
+  Statistics 28(3), 449-481.
+- Cameron, A. C. & Miller, D. L. 2015. "A practitioner's guide to cluster-robust inference".
+  Journal of Human Resources 50(2), 317-372 (few clusters: read the bootstrap as a second opinion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..diagnostics import FitWarning
+from .adjustment import Adjustment, incidence_rings
+
+__all__ = [
+    "BAND",
+    "N_BOOTSTRAP",
+    "STRUCTURE_Z",
+    "PosteriorChecks",
+    "block_bootstrap",
+    "neighbour_structure",
+    "posterior_checks",
+    "predictive_band",
+]
+
+#: Level of the predictive band.
+BAND = 0.9
+#: Posterior draws behind the band.
+N_DRAWS = 400
+#: Resamples of the block bootstrap.
+N_BOOTSTRAP = 400
+#: ``T`` above which the residuals are called structured.
+STRUCTURE_Z = 4.0
+#: A ring whose share inside the band is further than this from :data:`BAND` is reported, when
+#: the difference is also beyond :data:`RING_Z` binomial standard errors of its count.
+RING_TOLERANCE = 0.15
+RING_Z = 3.3
+
+
+@dataclass(frozen=True)
+class PosteriorChecks:
+    """Outcome of :func:`posterior_checks` (what :meth:`Posterior.summary` prints and plots show).
+
+    Per sample (N rows of the likelihood, C channels): ``theta_i_deg``, ``theta_o_deg``,
+    ``residual`` (the fit's residual in the likelihood's units), ``band`` (2, N, C) the predictive
+    band of the residual, ``inside`` (N, C) bool. Per ring: ``ring_theta_i`` (G,),
+    ``inside_by_ring`` (G,), ``count_by_ring`` (G,).
+    """
+
+    level: float
+    inside_share: float
+    ring_theta_i: np.ndarray
+    inside_by_ring: np.ndarray
+    count_by_ring: np.ndarray
+    theta_i_deg: np.ndarray
+    theta_o_deg: np.ndarray
+    residual: np.ndarray
+    band: np.ndarray
+    inside: np.ndarray
+    structure_share: float
+    structure_z: float
+    bootstrap_names: tuple[str, ...] = ()
+    bootstrap_width_ratio: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    n_bootstrap: int = 0
+    n_rings: int = 0
+    warnings: tuple[FitWarning, ...] = ()
+
+    def table(self) -> str:
+        lines = [
+            f"posterior predictive check: {100 * self.inside_share:.1f} % of the measured values inside the "
+            f"{100 * self.level:.0f} % predictive band",
+            "  theta_i  " + "".join(f"{t:>7.1f}" for t in self.ring_theta_i),
+            "  inside % " + "".join(f"{100 * v:>7.1f}" for v in self.inside_by_ring),
+            f"residual structure: {100 * self.structure_share:.0f} % of neighbouring residuals have the same "
+            f"sign (T = {self.structure_z:.1f}; independent noise: 50 %, |T| < {STRUCTURE_Z:g})",
+        ]
+        if self.n_bootstrap:
+            ratio = ", ".join(
+                f"{n} x{r:.2f}" for n, r in zip(self.bootstrap_names, self.bootstrap_width_ratio, strict=True)
+            )
+            lines.append(
+                f"block bootstrap over the {self.n_rings} incidence angles ({self.n_bootstrap} resamples): "
+                f"90 % intervals relative to the posterior's: {ratio}"
+            )
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "predictive_band": self.level,
+            "inside_share": float(self.inside_share),
+            "by_incidence_angle": [
+                {"theta_i_deg": float(t), "inside_share": float(v), "values": int(c)}
+                for t, v, c in zip(self.ring_theta_i, self.inside_by_ring, self.count_by_ring, strict=True)
+            ],
+            "residual_structure": {
+                "neighbours_same_sign": float(self.structure_share),
+                "T": float(self.structure_z),
+                "threshold": STRUCTURE_Z,
+            },
+            "block_bootstrap": {
+                "resamples": int(self.n_bootstrap),
+                "rings": int(self.n_rings),
+                "interval_width_ratio_to_posterior": {
+                    n: float(r) for n, r in zip(self.bootstrap_names, self.bootstrap_width_ratio, strict=True)
+                },
+            },
+            "warnings": [w.to_dict() for w in self.warnings],
+        }
+
+
+def predictive_band(
+    residuals: np.ndarray,
+    scales: np.ndarray,
+    rng: np.random.Generator,
+    level: float = BAND,
+    nu: float | None = None,
+) -> np.ndarray:
+    """``(lo, hi)`` (2, N, C) of ``r_s + sigma_s e`` over draws ``s``: ``residuals`` (S, N, C) at scale
+    1, ``scales`` (S, C); ``e`` standard normal, or Student-t with ``nu`` degrees of freedom."""
+    e = rng.standard_normal(residuals.shape) if nu is None else rng.standard_t(nu, residuals.shape)
+    rep = residuals + scales[:, None, :] * e
+    q = 0.5 * (1.0 - level)
+    return np.quantile(rep, [q, 1.0 - q], axis=0)
+
+
+def neighbour_structure(
+    wi: np.ndarray, wo: np.ndarray, residual: np.ndarray, keep: np.ndarray
+) -> tuple[float, float]:
+    """``(share of neighbour pairs of the same sign, T)`` of residuals (N, C), each sample paired
+    with the sample of its ring whose ``wo`` is closest (a pair found from both ends counts once)."""
+    ring, _ = incidence_rings(wi)
+    pairs = []
+    for g in np.unique(ring):
+        idx = np.flatnonzero((ring == g) & keep.any(axis=1))
+        if idx.size < 2:
+            continue
+        d = wo[idx] @ wo[idx].T
+        np.fill_diagonal(d, -np.inf)
+        nn = idx[np.argmax(d, axis=1)]
+        pairs.append(np.sort(np.stack([idx, nn], axis=1), axis=1))
+    if not pairs:
+        return float("nan"), float("nan")
+    p = np.unique(np.concatenate(pairs), axis=0)
+    a, b = residual[p[:, 0]], residual[p[:, 1]]
+    both = keep[p[:, 0]] & keep[p[:, 1]]
+    use = both & (a != 0) & (b != 0)
+    n = int(use.sum())
+    if n == 0:
+        return float("nan"), float("nan")
+    same = int(np.sum(use & (np.sign(a) == np.sign(b))))
+    return same / n, (same - 0.5 * n) / np.sqrt(0.25 * n)
+
+
+def block_bootstrap(
+    adjustment: Adjustment, rng: np.random.Generator, n: int = N_BOOTSTRAP
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(theta_b (n, k) of the adjusted entries, ok (n,))``: the estimating-function bootstrap over rings.
+
+    A resample whose curvature is singular (it lost every ring that pins a parameter) is not ok.
+    """
+    g, k = adjustment.ring_scores.shape
+    out = np.full((n, k), np.nan)
+    ok = np.zeros(n, bool)
+    if g < 2 or k == 0:
+        return out, ok
+    counts = rng.multinomial(g, np.full(g, 1.0 / g), size=n).astype(float)  # (n, G)
+    h = np.einsum("bg,gkl->bkl", counts, adjustment.ring_hessians)
+    s = counts @ adjustment.ring_scores
+    theta0 = adjustment.theta_hat[adjustment.index]
+    for b in range(n):
+        try:
+            step = np.linalg.solve(h[b], s[b])
+        except np.linalg.LinAlgError:
+            continue
+        # a resample that barely pins a parameter (cond > 1e12) gives a meaningless step
+        if np.all(np.isfinite(step)) and np.linalg.cond(h[b]) < 1e12:
+            out[b], ok[b] = theta0 - step, True
+    return out, ok
+
+
+def _width(x: np.ndarray) -> np.ndarray:
+    q = 0.5 * (1.0 - BAND)
+    lo, hi = np.quantile(x, [q, 1.0 - q], axis=0)
+    return hi - lo
+
+
+def posterior_checks(
+    post: Any,
+    adjustment: Adjustment | None = None,
+    *,
+    seed: int | None = 0,
+    n_draws: int = N_DRAWS,
+    n_bootstrap: int = N_BOOTSTRAP,
+) -> PosteriorChecks:
+    """The checks of the module docstring for a :class:`~brdf_fit.posterior.Posterior`.
+
+    ``adjustment``: the fit's scores per ring (:func:`~brdf_fit.posterior.adjustment.sandwich_adjustment`)
+    for the block bootstrap; default ``post.adjustment`` (none: no bootstrap).
+    """
+    log_post = post.log_posterior
+    terms, space = log_post.terms, post.space
+    rows = log_post.rows
+    rng = np.random.default_rng(seed)
+    samples = post.samples()
+    pick = rng.choice(samples.shape[0], size=min(n_draws, samples.shape[0]), replace=False)
+    theta_fixed = np.asarray(space.theta_fixed, float)
+    res, scales = [], []
+    for v in samples[pick]:
+        theta = theta_fixed.copy()
+        theta[space.free_index] = v[: space.n_model]
+        res.append(terms.residuals(log_post.model_values(theta), rows))
+        if space.scale_names:
+            sc = v[space.n_model :]
+            scales.append(np.broadcast_to(sc, (space.n_channels,)) if sc.size == 1 else sc)
+        else:
+            scales.append(np.asarray(log_post.data.scale_fixed))
+    res, scales = np.asarray(res), np.asarray(scales)
+    nu = float(post.noise.nu) if post.noise.kind == "student-t" else None
+    band = predictive_band(res, scales, rng, BAND, nu)
+    keep = terms.keep[rows]
+    inside = (band[0] <= 0.0) & (0.0 <= band[1]) & keep
+    wi, wo = terms.wi[rows], terms.wo[rows]
+    ring, ring_theta = incidence_rings(wi)
+    count = np.bincount(ring, weights=keep.sum(axis=1), minlength=ring_theta.size)
+    hit = np.bincount(ring, weights=inside.sum(axis=1), minlength=ring_theta.size)
+    by_ring = hit / np.maximum(count, 1)
+    share = float(inside.sum() / max(keep.sum(), 1))
+
+    fr = post.fit_result
+    if fr is not None:
+        theta_fit = np.asarray(fr.theta, float)
+    else:  # started from given parameters, no fit: the residuals at the posterior medians
+        theta_fit = theta_fixed.copy()
+        theta_fit[space.free_index] = post.stats.quantiles[1, : space.n_model]
+    r_fit = terms.residuals(log_post.model_values(theta_fit), rows)
+    corr, t = neighbour_structure(wi, wo, r_fit, keep)
+
+    warnings = []
+    if np.isfinite(t) and t > STRUCTURE_Z:
+        warnings.append(
+            FitWarning(
+                "residuals_structured",
+                f"{100 * corr:.0f} % of the fit's residuals have the sign of their neighbour's (T = {t:.0f} "
+                f"> {STRUCTURE_Z:g}; noise: 50 %): the model's misfit, not noise, makes most of the scatter. "
+                "The intervals describe the fit's uncertainty under that misfit (the sandwich); the block "
+                "bootstrap below is the second opinion that respects the correlation within a ring",
+            )
+        )
+    off = [
+        f"{tt:g} deg: {100 * v:.0f} %"
+        for tt, v, c in zip(ring_theta, by_ring, count, strict=True)
+        if c and abs(v - BAND) > RING_TOLERANCE and abs(v - BAND) > RING_Z * np.sqrt(BAND * (1 - BAND) / c)
+    ]
+    if off:
+        warnings.append(
+            FitWarning(
+                "predictive_check_failed",
+                f"the share of measured values inside the {100 * BAND:.0f} % predictive band differs by more "
+                f"than {100 * RING_TOLERANCE:.0f} points from it at theta_i = {'; '.join(off)}: the scatter "
+                "is not the homoscedastic noise the likelihood assumes there",
+            )
+        )
+
+    names: tuple[str, ...] = ()
+    ratio = np.zeros(0)
+    n_ok = 0
+    adj = adjustment if adjustment is not None else post.adjustment
+    if adj is not None and adj.index.size and adj.ring_theta_i.size >= 2:
+        theta_b, ok = block_bootstrap(adj, rng, n_bootstrap)
+        n_ok = int(ok.sum())
+        if n_ok >= 20:
+            all_names = space.theta_names
+            sampled = list(post.names)
+            cols = [sampled.index(all_names[i]) for i in adj.index if all_names[i] in sampled]
+            names = tuple(all_names[i] for i in adj.index if all_names[i] in sampled)
+            keep_cols = [j for j, i in enumerate(adj.index) if all_names[i] in sampled]
+            ratio = _width(theta_b[ok][:, keep_cols]) / _width(samples[:, cols])
+    return PosteriorChecks(
+        level=BAND,
+        inside_share=share,
+        ring_theta_i=ring_theta,
+        inside_by_ring=by_ring,
+        count_by_ring=count,
+        theta_i_deg=np.degrees(np.arccos(np.clip(wi[:, 2], -1, 1))),
+        theta_o_deg=np.degrees(np.arccos(np.clip(wo[:, 2], -1, 1))),
+        residual=r_fit,
+        band=band,
+        inside=inside,
+        structure_share=corr,
+        structure_z=t,
+        bootstrap_names=names,
+        bootstrap_width_ratio=ratio,
+        n_bootstrap=n_ok,
+        n_rings=int(ring_theta.size),
+        warnings=tuple(warnings),
+    )
