@@ -1,19 +1,44 @@
 """Calibration of brdf_fit.posterior: do 90% credible intervals hold the truth 90% of the time?
 
-Each replicate draws true parameters and a noise level, simulates a measurement at random
-hemisphere directions with multiplicative (log-normal) noise (``data_loaders.synthetic.measure``),
-strips the table's sigma so that the noise scale is unknown and sampled (the default path for real
-data), runs ``brdf_fit.posterior`` with its defaults, and records whether each parameter's central
-90% interval ``[q05, q95]`` holds the truth. The target is 80-97% coverage for every parameter
-(``m, n, kd, ks, sigma``).
+Every replicate simulates a measurement on the Cornell gonioreflectometer geometry
+(``data_loaders.synthetic.cornell_geometry()``, 1439 (wi, wo) pairs, or a fixed seeded subsample
+of it, ``--samples``) with multiplicative log-normal noise (``data_loaders.synthetic.measure``,
+``noise={"lognormal": s}`` for s = 2% and 5%), strips the table's sigma (the noise scale is
+unknown, as for real data), runs ``brdf_fit.posterior`` with its DEFAULT likelihood (the fit's
+``log`` loss residuals, Gaussian with a sampled scale, the curvature adjusted to the fit's HC3
+sandwich) at a fixed chain length, and records whether each parameter's central 90% interval
+``[q05, q95]`` (``post.stats.interval``) holds the target value. Two cases:
 
-    python scripts/calibration_posterior.py                  # 100 replicates, the full budget
-    python scripts/calibration_posterior.py --size small     # the test's budget (test_posterior_calibration)
-    python scripts/calibration_posterior.py --json out.json  # default: ./bench_calibration_posterior.json
+- ``cook-torrance`` (well specified): the data come from the fitted model itself,
+  Cook-Torrance m = 0.2, n = 1.5, kd = 0.3, ks = 0.5 (one channel ``Y``); the target is the truth.
+- ``ggx`` (misspecified): the data come from a GGX (Trowbridge-Reitz) lobe, alpha = 0.2, with the
+  same exact dielectric Fresnel (n = 1.5), Smith's separable GGX shadowing-masking, the same
+  Lambertian kd = 0.3 and ks = 0.5; the Beckmann model cannot reproduce it. The target is the
+  pseudo-true value, the least-squares (``log`` loss) optimum of ``brdf_fit.fit`` on the noise-free
+  GGX table in float64, the value the fit converges to as the noise vanishes. Also counted: how
+  often the posterior's check raises the ``residuals_structured`` warning.
 
-The truths are drawn from a box well inside the default priors (so that the priors' bounds do not
-decide the intervals): m log-uniform on [0.1, 0.4], n on [1.3, 2.2], kd on [0.1, 0.6], ks on
-[0.2, 0.9], noise sigma log-uniform on [0.02, 0.08].
+The goal is 80-97% coverage for every parameter (m, n, kd[Y], ks[Y]) in every case and noise
+level. The noise scale ``sigma`` is sampled but not scored: it is the scale of the loss residuals,
+not the log-normal s. As a second opinion each replicate also scores the fit's own 90% Wald
+interval ``theta_hat +- 1.645 stderr`` (HC3 robust covariance of ``brdf_fit.fit``).
+
+    python scripts/calibration_posterior.py                     # 50 replicates per case and noise
+    python scripts/calibration_posterior.py --quick             # 10 replicates, 400 samples, short chains
+    python scripts/calibration_posterior.py --replicates 20 --samples 720 --nsteps 1000
+    python scripts/calibration_posterior.py --json out.json     # default: ./bench_calibration_posterior.json
+
+The full run (50 replicates x 2 noise levels x 2 cases = 200 posteriors, 1439 samples, 24
+walkers x 1500 steps) took 21 minutes on 2 cores shared with other jobs (3.5-8 s per posterior);
+``tests/test_posterior_calibration.py`` runs a smaller version.
+
+Measured (full run, seed 0), coverage of m / n / kd / ks: Cook-Torrance 2% 90 / 82 / 86 / 72 %,
+5% 92 / 78 / 84 / 86 % (goal not met: too narrow; the HC3 meat of m, n and ks rests on the ~10
+samples of the specular peak, about 2-6 effective degrees of freedom, and kd is biased by 0.2-0.5
+sd because the log loss fits the mean, not the median, of multiplicative noise); GGX 2% 100 / 100 /
+100 / 100 %, 5% 100 / 98 / 90 / 100 % (too wide: on a fixed geometry the misfit is not sampling
+noise, yet the sandwich's meat counts it; posterior sd 2-5x the replicates' sd), with
+``residuals_structured`` raised in 100% (2%) and 18% (5%) of the GGX replicates.
 """
 
 from __future__ import annotations
@@ -28,57 +53,160 @@ from typing import Any
 
 import numpy as np
 
-SIZES = {
-    # replicates, samples per table, walkers, steps
-    "small": {"replicates": 100, "samples": 200, "walkers": 24, "steps": 300},
-    "full": {"replicates": 100, "samples": 300, "walkers": 24, "steps": 2500},
-}
+DEFAULTS = {"replicates": 50, "samples": None, "nsteps": 1500, "walkers": None}
+QUICK = {"replicates": 10, "samples": 400, "nsteps": 600, "walkers": None}
+NOISES = (0.02, 0.05)
+CASES = ("cook-torrance", "ggx")
 TARGET = (0.80, 0.97)
-NAMES = ("m", "n", "kd[Y]", "ks[Y]", "sigma")
+LEVEL = 0.90
+NAMES = ("m", "n", "kd[Y]", "ks[Y]")
+#: The Cook-Torrance truth of the well-specified case, and the GGX lobe of the misspecified one.
+TRUTH = {"m": 0.2, "n": 1.5, "kd": 0.3, "ks": 0.5}
+GGX = {"alpha": 0.2, "n": 1.5, "kd": 0.3, "ks": 0.5}
+Z90 = 1.6448536269514722
 
 
-def draw_truth(rng: np.random.Generator) -> dict[str, float]:
-    return {
-        "m": float(np.exp(rng.uniform(np.log(0.1), np.log(0.4)))),
-        "n": float(rng.uniform(1.3, 2.2)),
-        "kd": float(rng.uniform(0.1, 0.6)),
-        "ks": float(rng.uniform(0.2, 0.9)),
-        "sigma": float(np.exp(rng.uniform(np.log(0.02), np.log(0.08)))),
-    }
+def ggx_brdf(wi: np.ndarray, wo: np.ndarray, alpha: float, n: float, kd: float, ks: float) -> np.ndarray:
+    """A GGX (Trowbridge-Reitz) BRDF in 1/sr, shape (N,): ``kd / pi + ks F D G / (4 cos_i cos_o)``.
+
+    ``D = alpha^2 / (pi cos^4 theta_h (alpha^2 + tan^2 theta_h)^2)`` (Walter et al. 2007, eq. 33),
+    ``G = G1(wi) G1(wo)`` with ``G1 = 2 / (1 + sqrt(1 + alpha^2 tan^2 theta))`` (separable Smith,
+    eq. 34), ``F`` the exact dielectric Fresnel of :func:`brdf_fit.fresnel.fresnel_exact` at
+    ``wo . h`` (the Cook-Torrance model's own). 0 where either direction is at or below the horizon.
+    """
+    import jax
+
+    from brdf_fit.fresnel import fresnel_exact
+
+    wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+    ci, co = wi[:, 2], wo[:, 2]
+    valid = (ci > 0) & (co > 0)
+    ci_s, co_s = np.where(valid, ci, 1.0), np.where(valid, co, 1.0)
+    h = wi + wo
+    h = h / np.linalg.norm(h, axis=1, keepdims=True)
+    cos2_h = h[:, 2] ** 2
+    tan2_h = (h[:, 0] ** 2 + h[:, 1] ** 2) / cos2_h
+    a2 = alpha * alpha
+    d = a2 / (np.pi * cos2_h * cos2_h * (a2 + tan2_h) ** 2)
+
+    def g1(c: np.ndarray) -> np.ndarray:
+        tan2 = np.maximum(1.0 - c * c, 0.0) / (c * c)
+        return 2.0 / (1.0 + np.sqrt(1.0 + a2 * tan2))
+
+    g = g1(ci_s) * g1(co_s)
+    with jax.enable_x64(True):
+        f = np.asarray(fresnel_exact(np.clip(np.sum(wo * h, axis=1), 0.0, 1.0), 1.0, n))
+    spec = f * d * g / (4.0 * ci_s * co_s)
+    return np.where(valid, kd / np.pi + ks * spec, 0.0)
 
 
-def replicate(k: int, *, samples: int, walkers: int, steps: int, seed: int = 0) -> dict[str, Any]:
-    """One replicate: the truth, the 90% intervals and whether they cover it."""
+def cook_torrance_brdf(
+    wi: np.ndarray, wo: np.ndarray, m: float, n: float, kd: float, ks: float
+) -> np.ndarray:
+    """The truth of the well-specified case: ``brdf_fit.evaluate`` of a CookTorrance, float64, (N,)."""
     import jax
 
     import brdf_fit
+
+    with jax.enable_x64(True):
+        model = brdf_fit.CookTorrance(m=m, kd=kd, ks=ks, n=n)
+        return np.asarray(brdf_fit.evaluate(model, wi, wo))[:, 0]
+
+
+def geometry(samples: int | None, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The Cornell pairs, or a seeded subsample of ``samples`` of them (kept in the canonical order)."""
+    from data_loaders import synthetic
+
+    wi, wo = synthetic.cornell_geometry()
+    if samples is None or samples >= wi.shape[0]:
+        return wi, wo
+    idx = np.sort(np.random.default_rng([seed, 1439]).choice(wi.shape[0], size=int(samples), replace=False))
+    return wi[idx], wo[idx]
+
+
+def noise_free(case: str, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+    if case == "cook-torrance":
+        return cook_torrance_brdf(wi, wo, **TRUTH)
+    if case == "ggx":
+        return ggx_brdf(wi, wo, **GGX)
+    raise ValueError(f"case must be one of {CASES}, got {case!r}")
+
+
+def targets(case: str, wi: np.ndarray, wo: np.ndarray) -> tuple[dict[str, float], dict[str, Any]]:
+    """``(target values by parameter name, what they are)``: the truth, or the pseudo-true optimum."""
+    if case == "cook-torrance":
+        t = TRUTH
+        return {"m": t["m"], "n": t["n"], "kd[Y]": t["kd"], "ks[Y]": t["ks"]}, {"truth": dict(TRUTH)}
+    import jax
+
+    import brdf_fit
+    from data_loaders import synthetic
+
+    table = synthetic.measure(lambda a, b: noise_free(case, a, b), wi, wo, ["Y"], name="ggx-noise-free")
+    with jax.enable_x64(True):
+        fr = brdf_fit.fit(table)
+    values = {k: float(v) for k, v in zip(fr.parameter_names, fr.theta, strict=True)}
+    return values, {
+        "truth_ggx": dict(GGX),
+        "pseudo_true": "brdf_fit.fit (log loss) on the noise-free GGX table, float64",
+        "pseudo_true_fit": {"status": fr.status, "cost": float(fr.cost), "held": dict(fr.held)},
+    }
+
+
+def replicate(
+    case: str,
+    noise: float,
+    k: int,
+    wi: np.ndarray,
+    wo: np.ndarray,
+    f: np.ndarray,
+    target: dict[str, float],
+    *,
+    nsteps: int | None,
+    walkers: int | None,
+    seed: int = 0,
+    checks: bool = True,
+) -> dict[str, Any]:
+    """One replicate: the 90% intervals of the default posterior and whether they hold the target.
+
+    ``checks=False`` skips the posterior's checks (no ``residuals_structured``; the intervals are the same).
+    """
+    import jax
+
     from brdf_fit.posterior import posterior
     from data_loaders import synthetic
 
-    rng = np.random.default_rng([seed, k])
-    truth = draw_truth(rng)
-    model = brdf_fit.CookTorrance(m=truth["m"], kd=truth["kd"], ks=truth["ks"], n=truth["n"])
-    wi, wo = synthetic.random_pairs(samples, seed=int(rng.integers(2**31)))
-    with jax.enable_x64(True):
-        f = np.asarray(brdf_fit.evaluate(model, wi, wo))
     table = synthetic.measure(
-        lambda a, b: f, wi, wo, ["Y"], noise={"lognormal": truth["sigma"]}, seed=int(rng.integers(2**31))
+        lambda a, b: f,
+        wi,
+        wo,
+        ["Y"],
+        noise={"lognormal": noise},
+        seed=int(np.random.default_rng([seed, CASES.index(case), round(1e4 * noise), k]).integers(2**31)),
     ).with_sigma(None)
-    post = posterior(table, nwalkers=walkers, nsteps=steps, seed=k)
-    values = {
-        "m": truth["m"],
-        "n": truth["n"],
-        "kd[Y]": truth["kd"],
-        "ks[Y]": truth["ks"],
-        "sigma": truth["sigma"],
-    }
-    out: dict[str, Any] = {"replicate": k, "truth": values, "intervals": {}, "covered": {}}
+    t0 = time.perf_counter()
+    with jax.enable_x64(True):
+        post = posterior(table, nsteps=nsteps, nwalkers=walkers, seed=k, run_checks=checks)
+    dt = time.perf_counter() - t0
+    fr = post.fit_result
+    fit_theta = dict(zip(fr.parameter_names, map(float, fr.theta), strict=True))
+    fit_se = dict(zip(fr.parameter_names, map(float, fr.stderr_vector), strict=True))
+    out: dict[str, Any] = {"replicate": k, "intervals": {}, "covered": {}, "wald_covered": {}}
     for name in NAMES:
         lo, hi = post.stats.interval(name)
-        out["intervals"][name] = [lo, hi]
-        out["covered"][name] = bool(lo <= values[name] <= hi)
+        out["intervals"][name] = [float(lo), float(hi)]
+        out["covered"][name] = bool(lo <= target[name] <= hi)
+        out["wald_covered"][name] = bool(abs(fit_theta[name] - target[name]) <= Z90 * fit_se[name])
+    out["fit"] = fit_theta
     out["warnings"] = list(post.warning_codes)
-    out["min_ess"] = float(np.nanmin(np.minimum(post.diagnostics.ess_bulk, post.diagnostics.ess_tail)))
+    out["structure_T"] = float(post.checks.structure_z) if post.checks is not None else None
+    adj = post.adjustment
+    out["sd_ratio"] = (
+        {} if adj is None else {n: float(r) for n, r in zip(adj.names, adj.sd_ratio, strict=True)}
+    )
+    ess = np.minimum(post.diagnostics.ess_bulk, post.diagnostics.ess_tail)
+    out["min_ess"] = float(np.nanmin(ess))
+    out["time_s"] = round(dt, 2)
     return out
 
 
@@ -91,65 +219,159 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return c - h, c + h
 
 
+def _coverage(reps: list[dict[str, Any]], key: str) -> dict[str, Any]:
+    n = len(reps)
+    out = {}
+    for name in NAMES:
+        hits = sum(r[key][name] for r in reps)
+        lo, hi = wilson(hits, n)
+        out[name] = {"covered": hits, "of": n, "coverage": hits / n, "wilson95": [lo, hi]}
+    return out
+
+
+def summarize_group(reps: list[dict[str, Any]]) -> dict[str, Any]:
+    """Coverage per parameter (posterior and Wald), warning shares, and the median sandwich factor."""
+    n = len(reps)
+    codes = sorted({c for r in reps for c in r["warnings"]})
+    ratios = {
+        name: float(np.median([r["sd_ratio"][name] for r in reps if name in r["sd_ratio"]]))
+        for name in NAMES
+        if any(name in r["sd_ratio"] for r in reps)
+    }
+    ts = [r["structure_T"] for r in reps if r["structure_T"] is not None]
+    return {
+        "coverage": _coverage(reps, "covered"),
+        "wald_coverage": _coverage(reps, "wald_covered"),
+        "warning_share": {c: sum(c in r["warnings"] for r in reps) / n for c in codes},
+        "residuals_structured_share": sum("residuals_structured" in r["warnings"] for r in reps) / n,
+        "median_structure_T": float(np.median(ts)) if ts else None,
+        "median_sd_ratio_sandwich_to_plain": ratios,
+        "median_min_ess": float(np.median([r["min_ess"] for r in reps])),
+        "median_time_s": float(np.median([r["time_s"] for r in reps])),
+    }
+
+
 def run(
-    size: str = "full", *, replicates: int | None = None, seed: int = 0, progress: bool = False
+    *,
+    replicates: int = DEFAULTS["replicates"],
+    samples: int | None = DEFAULTS["samples"],
+    nsteps: int | None = DEFAULTS["nsteps"],
+    walkers: int | None = DEFAULTS["walkers"],
+    noises: tuple[float, ...] = NOISES,
+    cases: tuple[str, ...] = CASES,
+    seed: int = 0,
+    checks: bool = True,
+    progress: bool = False,
 ) -> dict[str, Any]:
-    """Run the calibration; returns the JSON document (coverage per parameter and the replicates)."""
-    cfg = dict(SIZES[size])
-    if replicates is not None:
-        cfg["replicates"] = int(replicates)
+    """Run the calibration; returns the JSON document (coverage per case, noise and parameter)."""
     t0 = time.perf_counter()
-    reps = []
-    for k in range(cfg["replicates"]):
-        reps.append(
-            replicate(k, samples=cfg["samples"], walkers=cfg["walkers"], steps=cfg["steps"], seed=seed)
-        )
-        if progress:
-            print(f"\rreplicate {k + 1}/{cfg['replicates']}", end="", file=sys.stderr, flush=True)
+    wi, wo = geometry(samples, seed)
+    groups: dict[str, Any] = {}
+    within = True
+    total, done = replicates * len(noises) * len(cases), 0
+    for case in cases:
+        f = noise_free(case, wi, wo)
+        target, about = targets(case, wi, wo)
+        for noise in noises:
+            reps = []
+            for k in range(replicates):
+                reps.append(
+                    replicate(
+                        case,
+                        noise,
+                        k,
+                        wi,
+                        wo,
+                        f,
+                        target,
+                        nsteps=nsteps,
+                        walkers=walkers,
+                        seed=seed,
+                        checks=checks,
+                    )
+                )
+                done += 1
+                if progress:
+                    el = time.perf_counter() - t0
+                    print(
+                        f"\r{case} noise {100 * noise:g}%: replicate {k + 1}/{replicates} "
+                        f"({done}/{total}, {el:.0f} s, ~{el / done * (total - done):.0f} s left)",
+                        end="",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+            g = summarize_group(reps)
+            ok = all(TARGET[0] <= c["coverage"] <= TARGET[1] for c in g["coverage"].values())
+            within &= ok
+            groups[f"{case} {100 * noise:g}%"] = {
+                "case": case,
+                "noise_lognormal": noise,
+                "target_values": target,
+                **about,
+                **g,
+                "within_target": ok,
+                "replicates": reps,
+            }
     if progress:
         print(file=sys.stderr)
-    n = len(reps)
-    coverage = {}
-    for name in NAMES:
-        hits = sum(r["covered"][name] for r in reps)
-        lo, hi = wilson(hits, n)
-        coverage[name] = {"covered": hits, "of": n, "coverage": hits / n, "wilson95": [lo, hi]}
-    ok = all(TARGET[0] <= c["coverage"] <= TARGET[1] for c in coverage.values())
     return {
         "what": (
-            "coverage of the central 90% credible intervals of brdf_fit.posterior on synthetic replicates"
+            "coverage of the central 90% credible intervals of brdf_fit.posterior (default likelihood) "
+            "on synthetic Cornell-geometry replicates, well specified (Cook-Torrance) and misspecified (GGX)"
         ),
-        "size": size,
         "settings": {
-            **cfg,
+            "replicates": replicates,
+            "samples": int(wi.shape[0]),
+            "nsteps": nsteps,
+            "walkers": walkers,
+            "noises_lognormal": list(noises),
+            "cases": list(cases),
             "seed": seed,
-            "noise": "log-normal, scale sampled",
-            "geometry": "random hemisphere pairs",
+            "checks": checks,
+            "likelihood": "default (noise='loss': log-loss residuals, scale sampled, sandwich-adjusted)",
+            "geometry": "data_loaders.synthetic.cornell_geometry()"
+            + ("" if samples is None or samples >= 1439 else f", seeded subsample of {int(wi.shape[0])}"),
         },
         "target": list(TARGET),
-        "coverage": coverage,
-        "within_target": ok,
+        "groups": groups,
+        "within_target": within,
         "wall_time_s": round(time.perf_counter() - t0, 2),
-        "replicates": reps,
     }
 
 
 def table(doc: dict[str, Any]) -> str:
+    s = doc["settings"]
+    walkers = "default" if s["walkers"] is None else s["walkers"]
     lines = [
-        f"posterior calibration ({doc['size']}: {doc['settings']['replicates']} replicates, "
-        f"{doc['settings']['samples']} samples, {doc['settings']['walkers']} walkers x "
-        f"{doc['settings']['steps']} steps, "
-        f"{doc['wall_time_s']:.0f} s)",
-        f"  {'parameter':<10}{'coverage of 90% intervals':>28}{'95% Wilson interval':>24}",
+        f"posterior calibration ({s['replicates']} replicates per row, {s['samples']} Cornell samples, "
+        f"{walkers} walkers x {s['nsteps'] or 'auto'} steps, {doc['wall_time_s']:.0f} s)",
+        f"  {'case':<20}{'parameter':<10}{'coverage of 90% intervals':>28}{'95% Wilson interval':>24}"
+        f"{'Wald 90%':>10}{'sd x':>7}",
     ]
-    for name, c in doc["coverage"].items():
-        lo, hi = c["wilson95"]
-        lines.append(
-            f"  {name:<10}{c['covered']:>12d} / {c['of']:<4d} = "
-            f"{100 * c['coverage']:5.1f}%{100 * lo:>13.1f}..{100 * hi:.1f}%"
+    for key, g in doc["groups"].items():
+        for name, c in g["coverage"].items():
+            lo, hi = c["wilson95"]
+            wald = g["wald_coverage"][name]["coverage"]
+            ratio = g["median_sd_ratio_sandwich_to_plain"].get(name, float("nan"))
+            lines.append(
+                f"  {key:<20}{name:<10}{c['covered']:>12d} / {c['of']:<4d} = "
+                f"{100 * c['coverage']:5.1f}%{100 * lo:>13.1f}..{100 * hi:.1f}%"
+                f"{100 * wald:>9.1f}%{ratio:>7.2f}"
+            )
+        t = g["median_structure_T"]
+        flagged = (
+            "checks not run"
+            if t is None
+            else f"residuals_structured in {100 * g['residuals_structured_share']:.0f}% of replicates "
+            f"(median T = {t:.1f})"
         )
+        lines.append(
+            f"  {key:<20}{flagged}; median min ESS {g['median_min_ess']:.0f}, "
+            f"{g['median_time_s']:.1f} s per run"
+        )
+    lines.append("  (Wald 90%: the fit's own theta +- 1.645 HC3 stderr; sd x: median sandwich sd / plain sd)")
     lines.append(
-        f"  target {100 * TARGET[0]:.0f}-{100 * TARGET[1]:.0f}% for every parameter: "
+        f"  target {100 * TARGET[0]:.0f}-{100 * TARGET[1]:.0f}% for every parameter, case and noise: "
         f"{'met' if doc['within_target'] else 'NOT met'}"
     )
     return "\n".join(lines)
@@ -157,12 +379,23 @@ def table(doc: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--size", choices=sorted(SIZES), default="full")
-    ap.add_argument("--replicates", type=int, default=None)
+    ap.add_argument("--quick", action="store_true", help=f"the small size: {QUICK}")
+    ap.add_argument("--replicates", type=int, default=None, help="replicates per case and noise (50)")
+    ap.add_argument("--samples", type=int, default=None, help="subsample of the 1439 Cornell pairs (all)")
+    ap.add_argument("--nsteps", type=int, default=None, help="steps per walker (1500); 0: automatic length")
+    ap.add_argument("--walkers", type=int, default=None, help="walkers (the posterior's default)")
+    ap.add_argument("--noise", type=float, nargs="+", default=list(NOISES), help="log-normal s values")
+    ap.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=Path("bench_calibration_posterior.json"))
     args = ap.parse_args(argv)
-    doc = run(args.size, replicates=args.replicates, seed=args.seed, progress=True)
+    cfg = dict(QUICK if args.quick else DEFAULTS)
+    for k in ("replicates", "samples", "nsteps", "walkers"):
+        if getattr(args, k) is not None:
+            cfg[k] = getattr(args, k)
+    if cfg["nsteps"] == 0:
+        cfg["nsteps"] = None
+    doc = run(**cfg, noises=tuple(args.noise), cases=tuple(args.cases), seed=args.seed, progress=True)
     print(table(doc))
     args.json.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     print(f"wrote {args.json}", file=sys.stderr)

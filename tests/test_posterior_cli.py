@@ -101,3 +101,31 @@ def test_ctrl_c_during_sampling_is_one_line_and_the_chain_resumes(table_file, tm
     assert main([*args[:3], "20", *args[4:], "--resume"]) == 0  # the stored chain continues
     steps = json.loads((out / "params.json").read_text())["posterior"]["diagnostics"]["nsteps"]
     assert 20 < steps < 220
+
+
+def test_export_of_a_posterior_params_json_uses_the_fit_unless_told(table_file, tmp_path):
+    """brdf-fit export of brdf-fit posterior's params.json exports its least-squares fit; with
+    --use posterior-median, the medians (held parameters keep the fit's value)."""
+    out = tmp_path / "post"
+    assert main(["posterior", str(table_file), "--steps", "60", "--out", str(out), "--quiet"]) == 0
+    doc = json.loads((out / "params.json").read_text())
+    q = doc["posterior"]["parameters"]
+    exported = {}
+    for use in ("fit", "posterior-median"):
+        dest = tmp_path / use
+        args = ["export", str(out / "params.json"), "--scene", "studio", "--target", "json"]
+        assert main([*args, "--out", str(dest), "--use", use, "--quiet"]) == 0
+        exported[use] = json.loads((dest / "plan.json").read_text())
+    for use, want in (("fit", doc["m"]), ("posterior-median", q["m"]["q50"])):
+        text = json.dumps(exported[use])
+        assert f"{want:.6g}"[:6] in text, (use, want)
+    assert doc["m"] != q["m"]["q50"]
+
+
+def test_export_posterior_median_of_a_fit_params_json_is_an_error(table_file, tmp_path, capsys):
+    out = tmp_path / "fit"
+    assert main(["fit", str(table_file), "--out", str(out)]) == 0
+    params = str(out / "params.json")
+    args = ["export", params, "--scene", "studio", "--target", "json", "--out", str(tmp_path / "e")]
+    assert main([*args, "--use", "posterior-median"]) == 2
+    assert "no posterior in this params.json" in capsys.readouterr().err

@@ -49,7 +49,7 @@ def _run(measured, tmp_path_factory, name: str, channels: str):
         path = measured / "cornell-pcg" / f"{name}.astm"
         out = tmp_path_factory.mktemp(f"{name}-{channels}")
         rc = main(["posterior", str(path), "--channels", channels, "--out", str(out / "post"), "--quiet"])
-        rc_fit = main(["fit", str(path), "--channels", channels, "--out", str(out / "fit.json")])
+        rc_fit = main(["fit", str(path), "--channels", channels, "--out", str(out / "fit")])
         table = choose_channels(data_loaders.load(path), channels, auto="Y")
         _RUNS[key] = (rc, rc_fit, out, table)
     return _RUNS[key]
@@ -74,7 +74,7 @@ def test_params_json_carries_the_fit_of_brdf_fit_fit(run):
     rc, rc_fit, out, _ = run
     assert rc == 0 and rc_fit == 0
     post, doc = load_params(out / "post" / "params.json")
-    fit, doc_fit = load_params(out / "fit.json")
+    fit, doc_fit = load_params(out / "fit" / "params.json")
     assert doc["loss"] == doc_fit["loss"] == "log"
     for key in ("m", "n"):
         assert float(getattr(post, key)) == pytest.approx(float(getattr(fit, key)), rel=1e-9)

@@ -162,7 +162,7 @@ def test_adjusted_loss_likelihood_evaluates_the_model_at_the_adjusted_parameters
 
 
 def test_sandwich_adjustment_gives_the_likelihood_the_fits_robust_covariance(table):
-    """C^T H C equals the inverse sandwich; for one channel the sandwich is fit()'s robust one."""
+    """C^T H C equals the inverse sandwich; with kind="residuals" the sandwich is fit()'s robust one."""
     from brdf_fit.posterior.adjustment import sandwich_adjustment
 
     one = BRDFTable(table.wi, table.wo, table.values[:, :1].clip(1e-3), ["R"])
@@ -171,7 +171,7 @@ def test_sandwich_adjustment_gives_the_likelihood_the_fits_robust_covariance(tab
     noise = FitLoss().resolved(False, 1)
     terms = prepare_likelihood(one, noise)
     space = SamplingSpace(("R",), np.ones(4, bool), np.zeros(4), ("sigma",))
-    adj = sandwich_adjustment(terms, space, fr.theta)
+    adj = sandwich_adjustment(terms, space, fr.theta, kind="residuals")
     np.testing.assert_array_equal(adj.index, [0, 1, 2, 3])
     np.testing.assert_allclose(adj.cov_sandwich, fr.covariance, rtol=1e-6)
     # the adjusted curvature, from a finite-difference Hessian of the log-likelihood in theta
@@ -234,3 +234,30 @@ def test_log_prob_compiler_options_fall_back_when_unknown():
     # inside another transformation (compiler options are refused there): the plain jit
     g = jax.grad(lambda a: jnp.sum(known(a)))(x)
     np.testing.assert_allclose(np.asarray(g), 2 * np.asarray(x) / (1 + np.asarray(x) ** 2), rtol=1e-12)
+
+
+@pytest.mark.parametrize("s", [0.02, 0.05])
+def test_noise_scale_from_neighbour_differences_recovers_the_multiplicative_noise(s):
+    """Cornell geometry, s log-normal noise: the pseudo-residual estimate is s within 10 %; for a
+    GGX lobe fitted with Beckmann (a misfit of ~6 %) too, where the residuals' own rms is not."""
+    from brdf_fit.posterior.adjustment import sandwich_adjustment
+
+    wi, wo = synthetic.cornell_geometry()
+    c = np.clip(wi[:, 2], 1e-9, 1)[:, None]
+    h = (wi + wo) / np.linalg.norm(wi + wo, axis=1, keepdims=True)
+    cos_h = np.clip(h[:, 2], 1e-9, 1)[:, None]
+    a2 = 0.2**2
+    ggx = a2 / (np.pi * (cos_h**2 * (a2 - 1) + 1) ** 2)  # Trowbridge-Reitz, written out here
+    f_ggx = 0.3 / np.pi + 0.05 * ggx / (4 * c * np.clip(wo[:, 2:3], 1e-9, 1))
+    with jax.enable_x64(True):
+        f_ct = np.asarray(brdf_fit.evaluate(brdf_fit.CookTorrance(m=0.2, kd=0.3, ks=0.5, n=1.5), wi, wo))
+    noise = FitLoss().resolved(False, 1)
+    space = SamplingSpace(("Y",), np.ones(4, bool), np.zeros(4), ("sigma",), linear=True)
+    for f in (f_ct, f_ggx):
+        t = synthetic.measure(lambda a, b, f=f: f, wi, wo, ["Y"], noise={"lognormal": s}, seed=3).with_sigma(
+            None
+        )
+        with jax.enable_x64(True):
+            fr = brdf_fit.fit(t)
+        adj = sandwich_adjustment(prepare_likelihood(t, noise), space, fr.theta)
+        assert adj.noise_scale[0] == pytest.approx(s, rel=0.1)

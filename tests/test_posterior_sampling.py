@@ -163,3 +163,31 @@ def test_summary_names_priors_noise_and_diagnostics(identified):
     ):
         assert piece in text
     assert 0.2 < float(np.mean(identified.diagnostics.acceptance_fraction)) < 0.8
+
+
+def test_default_run_stops_at_its_cap_and_says_so_and_its_stored_chain_is_the_same(tmp_path):
+    """nsteps=None grows the chain in pieces, checking its criteria between them; at max_steps it
+    stops with max_steps_reached. The pieces stored through the buffered HDF5 backend are the
+    chain in memory."""
+    table, start = well_identified(), TRUTH
+    a = posterior(table, start, nsteps=None, max_steps=600, seed=4, run_checks=False)
+    assert a.diagnostics.nsteps == 600
+    assert "max_steps_reached" in a.warning_codes and "chain_too_short" in a.warning_codes
+    path = tmp_path / "chain.h5"
+    b = posterior(table, start, nsteps=None, max_steps=600, seed=4, run_checks=False, backend_path=path)
+    np.testing.assert_array_equal(a.chain, b.chain)
+    import emcee
+
+    stored = emcee.backends.HDFBackend(str(path), read_only=True)
+    assert stored.iteration == 600
+    np.testing.assert_array_equal(stored.get_log_prob(), b.log_prob)
+
+
+def test_default_run_ends_when_its_criteria_hold():
+    post = posterior(well_identified(), nsteps=None, seed=0, run_checks=False)
+    codes = set(post.warning_codes)
+    assert not codes & {"chain_too_short", "rhat_high", "ess_low", "max_steps_reached"}, codes
+    d = post.diagnostics
+    assert d.nsteps >= 50 * np.nanmax(d.tau)
+    assert np.all(d.rhat <= 1.01) and np.all(np.minimum(d.ess_bulk, d.ess_tail) >= 400)
+    assert d.nsteps < 20_000

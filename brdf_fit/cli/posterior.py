@@ -17,7 +17,7 @@ from ..channels import choose_channels
 from ..errors import BRDFFitError
 from ..fileio import atomic_write_text, output_folder
 from ..losses import LOSSES
-from ..posterior.noise import NOISE_KINDS
+from ..posterior.noise import ADJUSTMENTS, NOISE_KINDS
 from ..posterior.sampler import DEFAULT_MAX_STEPS
 from ._args import add_channels_argument, positive_int, seed
 from .fit import parse_fix
@@ -65,6 +65,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "covariance; lognormal, gaussian, student-t: measurement-noise models that assume the model is right",
     )
     p.add_argument(
+        "--width",
+        choices=ADJUSTMENTS,
+        default="noise",
+        help="--noise loss: the intervals' width: the fit's under multiplicative noise estimated from "
+        "neighbouring samples (default), the fit's HC3 sandwich of its residuals (counts the misfit as "
+        "noise), or none (the plain likelihood)",
+    )
+    p.add_argument(
         "--loss",
         choices=LOSSES,
         default="log",
@@ -109,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     with output_folder(out):  # a refusal or failure of the sampler leaves no empty folder behind
         post = posterior(
             table,
-            noise=NoiseModel(args.noise, loss=args.loss),
+            noise=NoiseModel(args.noise, loss=args.loss, adjust=args.width),
             nwalkers=args.walkers,
             nsteps=args.steps,
             max_steps=args.max_steps,

@@ -2,21 +2,37 @@
 
 The default likelihood (``noise="loss"``) treats the fit's loss residuals ``r_i`` as independent
 ``N(0, sigma_c^2)``. Its mode is the least-squares optimum ``theta_hat``, but its curvature
-``H = sum_c J_c^T W J_c / sigma_c^2`` is the right precision only for residuals of one common
-variance that are noise alone. Real gonioreflectometer residuals are neither: multiplicative
-noise is heteroscedastic in the log metric, and the model's misfit dominates the scatter. The
-asymptotic covariance of the least-squares estimate is then the sandwich
-``H^-1 M H^-1``, ``M = sum_i s_i s_i^T`` with ``s_i = sum_c w_ic J_ic r_ic / (sigma_c^2 (1 - h_ic))``
-the score of sample ``i`` (White 1980, with the HC3 leverages ``h_ic`` of MacKinnon & White 1985,
-as :func:`brdf_fit.fit`'s robust covariance; Müller 2013 shows that a posterior with this
-covariance has lower risk than the plain one under misspecification).
+``H / sigma^2``, ``H = sum J^T W J``, is the right precision only for residuals that are noise of
+one common variance. Real gonioreflectometer residuals are neither: multiplicative noise is
+heteroscedastic in the log metric, and the model's misfit dominates the scatter. The covariance
+of the least-squares estimate is the sandwich ``H^-1 M H^-1`` with ``M`` the covariance of its
+estimating equation ``sum_i w_i J_i r_i``. Two estimates of ``M`` are offered:
+
+- ``"noise"`` (the default): the multiplicative-noise model, kept out of the mode. A value
+  ``y = f exp(s e)`` moves the residual by ``g_i s e`` with ``g_i = |d r / d ln y|`` at the model
+  value (``f cos / (1 + f cos)`` for the log loss), so ``M = s_c^2 sum_i w_i^2 g_i^2 J_i J_i^T``.
+  The relative noise ``s_c`` is estimated from differences of neighbouring residuals,
+  ``s_c^2 = sum (r_i - r_j)^2 / sum (g_i^2 + g_j^2)`` over the pairs of nearest neighbours in
+  ``(wi, wo)``: a smooth misfit of the lobe nearly cancels in a difference, noise does not
+  (Rice 1984; Gasser, Sroka & Jennen-Steinmetz 1986, who introduced such pseudo-residuals for
+  the residual variance of regressions). The intervals are then those of a repeated measurement
+  of the same sample on the same instrument: the spread of the fit around what it would give
+  without noise, with a misfit or without. A misfit that varies from ring to ring is the block
+  bootstrap's part (:mod:`~brdf_fit.posterior.checks`), reported beside it.
+- ``"residuals"``: the fit's own residuals, ``M = sum_i s_i s_i^T`` with the HC3 score
+  ``s_i = sum_c w_ic J_ic r_ic / (1 - h_ic)`` (White 1980; MacKinnon & White 1985), the robust
+  covariance of :func:`brdf_fit.fit`. It counts the misfit as noise (wider intervals where the
+  model misfits) and rests on the few samples of the specular peak, which carry most of the
+  information: on synthetic Cornell data its 90 % intervals covered the truth in 72-92 %
+  (``scripts/calibration_posterior.py``).
 
 Following Chandler & Bate (2007, Sec. 3.2), the likelihood is evaluated at
-``theta_hat + C (theta - theta_hat)`` with ``C = A B^-1``, ``A A^T = H^-1`` and ``B B^T`` the
-sandwich (Cholesky factors): the adjusted log-likelihood keeps its maximum at ``theta_hat`` and
-its negative Hessian there is ``C^T H C = (H^-1 M H^-1)^-1``. The walkers then sample a
-posterior whose width is the sandwich's, with the priors, bounds and non-linearity of the model
-kept (which the Gaussian of the fit's covariance alone would not).
+``theta_hat + C (theta - theta_hat)`` with ``C = A B^-1``, ``A A^T`` the plain likelihood's
+``sigma^2 H^-1`` and ``B B^T`` the chosen sandwich (Cholesky factors): the adjusted
+log-likelihood keeps its maximum at ``theta_hat`` and its negative Hessian there is the inverse
+sandwich. The walkers then sample a posterior whose width is the sandwich's, with the priors,
+bounds and non-linearity of the model kept (Müller 2013 shows that such a posterior has lower
+risk than the plain one under misspecification).
 
 Only the sampled model parameters that the data identify and that lie inside their domain at
 the fit are adjusted (a ``kd`` the fit held at 0 has no sandwich); the others see ``C = 1``.
@@ -25,8 +41,9 @@ References
 ----------
 - Chandler, R. E. & Bate, S. 2007. "Inference for clustered data using the independence
   loglikelihood". Biometrika 94(1), 167-183.
-- Ribatet, M., Cooley, D. & Davison, A. C. 2012. "Bayesian inference from composite
-  likelihoods, with an application to spatial extremes". Statistica Sinica 22, 813-845.
+- Gasser, T., Sroka, L. & Jennen-Steinmetz, C. 1986. "Residual variance and residual pattern in
+  nonlinear regression". Biometrika 73(3), 625-633.
+- Rice, J. 1984. "Bandwidth choice for nonparametric regression". Annals of Statistics 12(4).
 - Müller, U. K. 2013. "Risk of Bayesian inference in misspecified models, and the sandwich
   covariance matrix". Econometrica 81(5), 1805-1849.
 - MacKinnon, J. G. & White, H. 1985. "Some heteroskedasticity-consistent covariance matrix
@@ -43,12 +60,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..losses import loss_residuals
+from ..losses import linear_weights, loss_residuals
 from ..problem import ModelSpec, geometry_terms, model_values
 from .likelihood import LikelihoodTerms
+from .noise import ADJUSTMENTS
 from .space import SamplingSpace
 
-__all__ = ["Adjustment", "sandwich_adjustment"]
+__all__ = ["ADJUSTMENTS", "Adjustment", "neighbour_pairs", "sandwich_adjustment"]
 
 
 @dataclass(frozen=True)
@@ -59,8 +77,10 @@ class Adjustment:
     of their own, :func:`sandwich_adjustment`).
 
     ``index`` are the adjusted entries of ``theta`` (P,); ``cov_model`` (k, k) the plain
-    likelihood's ``H^-1`` and ``cov_sandwich`` (k, k) the sandwich on them; ``scale_hat`` the
-    maximum-likelihood noise scales at the fit (S,). The estimating equation summed per ring of
+    likelihood's ``sigma^2 H^-1``, ``cov_noise`` and ``cov_residuals`` (k, k) the two sandwiches
+    on them, ``kind`` the one ``matrix`` adjusts to; ``scale_hat`` the maximum-likelihood scales
+    of the residuals at the fit (S,), ``noise_scale`` (C,) the relative noise from neighbour
+    differences. The estimating equation summed per ring of
     incidence angle (``ring_theta_i`` in degrees, (G,)): ``ring_scores`` (G, k) and
     ``ring_hessians`` (G, k, k), for the block bootstrap of :mod:`~brdf_fit.posterior.checks`.
     """
@@ -70,17 +90,36 @@ class Adjustment:
     matrix: np.ndarray
     index: np.ndarray
     names: tuple[str, ...]
+    kind: str
     cov_model: np.ndarray
-    cov_sandwich: np.ndarray
+    cov_noise: np.ndarray
+    cov_residuals: np.ndarray
     scale_hat: np.ndarray
+    noise_scale: np.ndarray
     ring_theta_i: np.ndarray
     ring_scores: np.ndarray
     ring_hessians: np.ndarray
 
     @property
+    def cov_sandwich(self) -> np.ndarray:
+        """The sandwich the adjustment uses."""
+        return self.cov_residuals if self.kind == "residuals" else self.cov_noise
+
+    @property
     def sd_ratio(self) -> np.ndarray:
         """Sandwich sd over the plain likelihood's sd, per adjusted parameter (> 1: wider)."""
         return np.sqrt(np.diag(self.cov_sandwich) / np.diag(self.cov_model))
+
+    def describe(self) -> str:
+        what = {
+            "noise": "the fit's covariance under multiplicative noise of "
+            + ", ".join(f"{100 * v:.2g} %" for v in self.noise_scale)
+            + " (from neighbour differences)",
+            "residuals": "the fit's HC3 sandwich of its own residuals (its robust covariance)",
+            "none": "none (the plain likelihood)",
+        }[self.kind]
+        ratio = ", ".join(f"{n} x{r:.2f}" for n, r in zip(self.names, self.sd_ratio, strict=True))
+        return f"width: {what}; sd relative to the plain likelihood: {ratio}"
 
     def as_pair(self) -> tuple[np.ndarray, np.ndarray]:
         """``(offset, C)`` with the model at ``offset + C theta`` (:class:`~.likelihood.LogPosterior`)."""
@@ -88,7 +127,9 @@ class Adjustment:
 
     def to_dict(self) -> dict[str, object]:
         return {
-            "construction": "Chandler & Bate 2007 curvature adjustment to the HC1 sandwich",
+            "construction": "Chandler & Bate 2007 curvature adjustment to a sandwich covariance",
+            "kind": self.kind,
+            "noise_scale": [float(v) for v in self.noise_scale],
             "adjusted": list(self.names),
             "sd_ratio_sandwich_to_plain": {
                 n: float(r) for n, r in zip(self.names, self.sd_ratio, strict=True)
@@ -99,7 +140,8 @@ class Adjustment:
 def _residual_jacobian(
     terms: LikelihoodTerms, space: SamplingSpace, theta_hat: np.ndarray, index: np.ndarray
 ):
-    """Residuals (N, C) and their Jacobian (N, C, k) in ``theta[index]`` at ``theta_hat``, float64."""
+    """Residuals (N, C), their Jacobian (N, C, k) in ``theta[index]`` and the model values (N, C)
+    at ``theta_hat``, float64."""
     spec = ModelSpec(
         n_channels=space.n_channels, fresnel=space.fresnel, coated=space.coated, loss=terms.noise.loss
     )
@@ -114,7 +156,8 @@ def _residual_jacobian(
             return loss_residuals(spec.loss, f, y, geom.cos_i)
 
         v0 = base[idx]
-        return np.asarray(res(v0)), np.asarray(jax.jacfwd(res)(v0))
+        f = model_values(spec, base, geom)
+        return np.asarray(res(v0)), np.asarray(jax.jacfwd(res)(v0)), np.asarray(f)
 
 
 #: Width of the bins of theta_i that make the rings of incidence (degrees).
@@ -128,6 +171,63 @@ def incidence_rings(wi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     bins = np.round(theta_i / RING_BIN_DEG).astype(int)
     uniq, ring = np.unique(bins, return_inverse=True)
     return ring.reshape(-1), uniq * RING_BIN_DEG
+
+
+def neighbour_pairs(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+    """Unique pairs (P, 2) of each sample with its nearest other sample in ``(wi, wo)``.
+
+    On a gonioreflectometer the nearest sample shares the light direction (its ring) and has the
+    next outgoing direction. A pair found from both ends counts once.
+    """
+    from scipy.spatial import cKDTree
+
+    x = np.concatenate([np.asarray(wi, float), np.asarray(wo, float)], axis=1)
+    if x.shape[0] < 2:
+        return np.zeros((0, 2), int)
+    _, nn = cKDTree(x).query(x, k=2)
+    pairs = np.sort(np.stack([np.arange(x.shape[0]), nn[:, 1]], axis=1), axis=1)
+    return np.unique(pairs, axis=0)
+
+
+def nearest_two(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+    """The two nearest other samples (N, 2) of each sample in ``(wi, wo)``."""
+    from scipy.spatial import cKDTree
+
+    x = np.concatenate([np.asarray(wi, float), np.asarray(wo, float)], axis=1)
+    if x.shape[0] < 3:
+        return np.zeros((0, 2), int)
+    _, nn = cKDTree(x).query(x, k=3)
+    return nn[:, 1:]
+
+
+def _noise_scale(
+    r: np.ndarray, g: np.ndarray, keep: np.ndarray, nn: np.ndarray, per_channel: bool
+) -> np.ndarray:
+    """Relative noise ``s`` (C,) from pseudo-residuals of ``r`` (N, C) with ``Var r = s^2 g^2``.
+
+    The pseudo-residual ``e_i = r_i - (r_j + r_k) / 2`` of a sample and its two nearest
+    neighbours cancels a misfit that is linear across them (Gasser, Sroka & Jennen-Steinmetz
+    1986), and ``E e_i^2 = s^2 (g_i^2 + (g_j^2 + g_k^2) / 4)``: the ratio of the sums, which the
+    samples with the largest ``g`` (where the information is) dominate; dividing by ``g`` first
+    would let the darkest samples, whose ``g`` is near 0, decide.
+    """
+    i = np.arange(r.shape[0])[: nn.shape[0]]
+    j, k = nn[:, 0], nn[:, 1]
+    both = keep[i] & keep[j] & keep[k]
+    d2 = (r[i] - 0.5 * (r[j] + r[k])) ** 2
+    gg = g[i] ** 2 + 0.25 * (g[j] ** 2 + g[k] ** 2)
+    use = both & (gg > 0)
+    q = np.where(use, d2 / np.where(use, gg, 1.0), np.nan)
+    # the median: the few samples where the misfit bends sharply (the specular peak) do not move it
+    if per_channel:
+        med = np.nanmedian(q, axis=0)
+    else:
+        med = np.full(r.shape[1], np.nanmedian(q))
+    return np.sqrt(np.where(np.isfinite(med), med, 0.0) / CHI2_1_MEDIAN)
+
+
+#: The median of a chi-squared variable with one degree of freedom.
+CHI2_1_MEDIAN = 0.454936423119572
 
 
 def _weighted_optimum(
@@ -163,19 +263,23 @@ def sandwich_adjustment(
     space: SamplingSpace,
     theta_hat: np.ndarray,
     at_bound: np.ndarray | None = None,
+    kind: str = "noise",
 ) -> Adjustment:
     """The curvature adjustment at the least-squares ``theta_hat`` (P,) for the ``loss`` likelihood.
 
-    ``at_bound`` (P,) marks parameters the fit held at a bound (not adjusted). The same pieces
-    serve the block bootstrap of the fit for every noise model.
+    ``kind``: one of :data:`ADJUSTMENTS` (module docstring). ``at_bound`` (P,) marks parameters
+    the fit held at a bound (not adjusted). The same pieces serve the block bootstrap of the fit
+    for every noise model.
 
-    With one noise scale per channel, the plain likelihood weights channel ``c`` by
+    With one residual scale per channel, the plain likelihood weights channel ``c`` by
     ``1 / sigma_c^2`` and its maximum ``theta_w`` is not the fit's (which weights the channels
     equally). The adjustment then maps ``theta_hat`` to ``theta_w``: the model sees
     ``theta_w + C (theta - theta_hat)``, so that the sampled posterior's mode stays the fit, and
-    ``C = A B^-1`` with ``A A^T`` the weighted likelihood's ``H^-1`` at ``theta_w`` and ``B B^T``
+    ``C = A B^-1`` with ``A A^T`` the weighted likelihood's covariance at ``theta_w`` and ``B B^T``
     the sandwich of the fit itself.
     """
+    if kind not in ADJUSTMENTS:
+        raise ValueError(f"adjustment kind must be one of {ADJUSTMENTS}, got {kind!r}")
     theta_hat = np.asarray(theta_hat, float)
     p = theta_hat.size
     names_all = space.theta_names
@@ -185,7 +289,7 @@ def sandwich_adjustment(
     index = np.flatnonzero(candidates)
     keep = terms.keep
     w = np.where(keep, terms.w, 0.0)
-    r, jac = _residual_jacobian(terms, space, theta_hat, index)
+    r, jac, f = _residual_jacobian(terms, space, theta_hat, index)
     r, jac = np.where(keep, r, 0.0), np.where(keep[..., None], jac, 0.0)
     if terms.noise.per_channel:
         s2 = np.sum(w * r * r, axis=0) / np.maximum(w.sum(axis=0), 1e-300)
@@ -193,6 +297,12 @@ def sandwich_adjustment(
         s2 = np.full(r.shape[1], np.sum(w * r * r) / max(float(w.sum()), 1e-300))
     s2 = np.maximum(s2, 1e-300)
     scale_hat = np.sqrt(s2 if terms.noise.per_channel else s2[:1])
+    # the residual's response to a relative change of y, at the model value: |dr/df| f
+    f_pos = np.maximum(f, 0.0)
+    with jax.enable_x64(True):
+        g = np.abs(np.asarray(linear_weights(terms.noise.loss, jnp.asarray(f_pos), terms.wi[:, 2]))) * f_pos
+    g = np.where(keep, g, 0.0)
+    noise = _noise_scale(r, g, keep, nearest_two(terms.wi, terms.wo), terms.noise.per_channel)
     # m and n are not identified when every ks is 0: leave columns of (numerically) zero out
     norms = np.sqrt(np.einsum("nck,nck->k", jac, jac))
     ok = norms > 1e-10 * max(float(norms.max(initial=0.0)), 1e-300)
@@ -200,12 +310,12 @@ def sandwich_adjustment(
     k = index.size
     matrix = np.eye(p)
     centre = theta_hat.copy()
-    cov_model = cov_sand = np.zeros((0, 0))
+    cov_model = cov_noise = cov_res = np.zeros((0, 0))
     ring, ring_theta = incidence_rings(terms.wi)
-    g = ring_theta.size
-    ring_scores, ring_h = np.zeros((g, k)), np.zeros((g, k, k))
+    n_rings = ring_theta.size
+    ring_scores, ring_h = np.zeros((n_rings, k)), np.zeros((n_rings, k, k))
     if k:
-        # the fit's own estimating equation (equal channel weights): its sandwich and ring pieces
+        # the fit's own estimating equation (equal channel weights): its sandwiches and ring pieces
         jw = jac * w[..., None]  # (N, C, k)
         h = np.einsum("nck,ncl->kl", jw, jac)
         np.add.at(ring_scores, ring, np.einsum("nck,nc->nk", jw, r))
@@ -215,19 +325,24 @@ def sandwich_adjustment(
             # HC3: each residual inflated by 1 / (1 - h), h its leverage (the fit's robust covariance)
             lev = np.minimum(np.einsum("nck,kl,ncl->nc", jw, bread, jac), 1.0 - 1e-12)
             scores = np.einsum("nck,nc->nk", jw, r / (1.0 - lev))  # per sample: its channels share the noise
-            cov_sand = bread @ (scores.T @ scores) @ bread
-            cov_sand = 0.5 * (cov_sand + cov_sand.T)
+            cov_res = bread @ (scores.T @ scores) @ bread
+            meat = np.einsum("nck,ncl->kl", jw * ((g * noise) ** 2)[..., None], jw)
+            cov_noise = bread @ meat @ bread
+            cov_res, cov_noise = 0.5 * (cov_res + cov_res.T), 0.5 * (cov_noise + cov_noise.T)
             centre = _weighted_optimum(terms, space, theta_hat, index, s2)
-            _, jac_w = _residual_jacobian(terms, space, centre, index)
+            _, jac_w, _ = _residual_jacobian(terms, space, centre, index)
             jac_w = np.where(keep[..., None], jac_w, 0.0)
             cov_model = np.linalg.inv(np.einsum("nck,ncl->kl", jac_w * (w / s2)[..., None], jac_w))
-            a = np.linalg.cholesky(cov_model)
-            b = np.linalg.cholesky(cov_sand)
-            matrix[np.ix_(index, index)] = a @ np.linalg.inv(b)
+            if kind != "none":
+                a = np.linalg.cholesky(cov_model)
+                b = np.linalg.cholesky(cov_res if kind == "residuals" else cov_noise)
+                matrix[np.ix_(index, index)] = a @ np.linalg.inv(b)
+            else:
+                centre = theta_hat.copy()
         except np.linalg.LinAlgError:  # a singular H or sandwich: no adjustment, the plain likelihood
             index = index[:0]
             centre = theta_hat.copy()
-            cov_model = cov_sand = np.zeros((0, 0))
+            cov_model = cov_noise = cov_res = np.zeros((0, 0))
             ring_scores, ring_h = ring_scores[:, :0], ring_h[:, :0, :0]
     return Adjustment(
         theta_hat=theta_hat,
@@ -235,9 +350,12 @@ def sandwich_adjustment(
         matrix=matrix,
         index=index,
         names=tuple(names_all[i] for i in index),
+        kind=kind,
         cov_model=cov_model,
-        cov_sandwich=cov_sand,
+        cov_noise=cov_noise,
+        cov_residuals=cov_res,
         scale_hat=scale_hat,
+        noise_scale=noise,
         ring_theta_i=ring_theta,
         ring_scores=ring_scores,
         ring_hessians=ring_h,

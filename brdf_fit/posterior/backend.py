@@ -79,9 +79,29 @@ def _backend_class():
             if len(self._buffer) >= FLUSH_EVERY:
                 self._flush()
 
+        # Growing the file or reading it (emcee before each run of sample(), the sampler's
+        # convergence checks between them) must see the buffered steps: write them first.
+        def grow(self, ngrow, blobs) -> None:
+            self._flush()
+            super().grow(ngrow, blobs)
+
+        def get_value(self, name, flat=False, thin=1, discard=0):
+            self._flush()
+            return super().get_value(name, flat=flat, thin=thin, discard=discard)
+
+        @property
+        def iteration(self) -> int:
+            self._flush()
+            return super().iteration
+
+        @property
+        def accepted(self):
+            self._flush()
+            return super().accepted
+
         def _flush(self) -> None:
             """Write the buffered steps as emcee's save_step would have, one step after the other."""
-            if not self._buffer:
+            if self._handle is None or not self._buffer:
                 return
             g = self._handle[self.name]
             it = int(g.attrs["iteration"])

@@ -106,9 +106,12 @@ def laplace_from_fit(
     *,
     matched: bool,
     noise_kind: str,
+    adjustment: Any = None,
 ) -> LaplaceApproximation:
     """The Gaussian of the fit: ``theta`` and the fit's covariance (robust or Gauss-Newton, as it was
-    asked for) of the sampled entries.
+    asked for) of the sampled entries; with the default likelihood's ``adjustment``
+    (:class:`~brdf_fit.posterior.adjustment.Adjustment`), the sandwich it adjusts to on the
+    entries it adjusts: the Laplace approximation of that likelihood at the fit.
 
     ``scale_hat`` (S,) are maximum-likelihood noise scales at the fit, with ``scale_counts`` (S,)
     the number of values M behind each; the approximation uses ``s sqrt(M / (M - k))`` for k fitted
@@ -126,6 +129,14 @@ def laplace_from_fit(
     cov = np.zeros((k + s, k + s))
     cov[:k, :k] = np.asarray(fit_result.covariance, float)[np.ix_(free_index, free_index)]
     cov[k:, k:] = np.diag(scale**2 / (2.0 * dof))
+    source = f"{_COVARIANCE_NAMES[fit_result.covariance_kind]} covariance"
+    if adjustment is not None and len(adjustment.index):
+        pos = [int(np.flatnonzero(free_index == i)[0]) for i in adjustment.index if i in free_index]
+        sel = [j for j, i in enumerate(adjustment.index) if i in free_index]
+        cov[np.ix_(pos, pos)] = adjustment.cov_sandwich[np.ix_(sel, sel)]
+        source = {"noise": "multiplicative-noise sandwich", "residuals": "HC3 sandwich"}.get(
+            adjustment.kind, source
+        ) + " covariance, as the likelihood is adjusted"
     notes = []
     if not matched:
         notes.append(
@@ -154,8 +165,7 @@ def laplace_from_fit(
         names=tuple(names),
         mean=mean,
         cov=cov,
-        source=f"least-squares fit ({_COVARIANCE_NAMES[fit_result.covariance_kind]} covariance, "
-        f"loss '{fit_result.loss}')",
+        source=f"least-squares fit ({source}, loss '{fit_result.loss}')",
         notes=tuple(notes),
     )
 

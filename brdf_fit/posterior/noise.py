@@ -8,8 +8,9 @@ the table carries standard deviations); ``sigma`` the noise scale.
   ``sigma`` sampled per channel. With flat priors its mode is the least-squares optimum, so the
   posterior describes the fit the user got. It is not a model of the instrument: on real
   measurements the residuals are heteroscedastic (multiplicative noise in the log metric) and
-  dominated by the model's misfit, so the likelihood's curvature is adjusted to the sandwich
-  covariance of the fit (:mod:`brdf_fit.posterior.adjustment`), which stays right there.
+  dominated by the model's misfit, so the likelihood's curvature is adjusted to the fit's
+  covariance under multiplicative noise, its level estimated from neighbour differences, which
+  stays right there (:mod:`brdf_fit.posterior.adjustment`, which also offers the HC3 sandwich).
 
 The three models below describe the measurement noise and assume the Cook-Torrance model is
 right (the scatter is noise alone); their posteriors are narrower than the sandwich where the
@@ -49,6 +50,10 @@ from ..errors import BRDFFitError
 from ..losses import LOSSES
 from .priors import LogUniform, Prior
 
+#: The widths of the ``loss`` likelihood (:mod:`brdf_fit.posterior.adjustment`, which imports the
+#: likelihood and so cannot be imported here).
+ADJUSTMENTS = ("noise", "residuals", "none")
+
 __all__ = ["NOISE_KINDS", "FitLoss", "Gaussian", "LogNormal", "NoiseModel", "StudentT", "as_noise"]
 
 #: The default first; the others are measurement-noise models.
@@ -74,9 +79,10 @@ class NoiseModel:
         whose residuals are the fit's, which ignores them too).
     loss : str
         The fit's loss whose residuals the ``"loss"`` model describes (:data:`brdf_fit.LOSSES`).
-    adjust : bool
-        ``"loss"`` only: adjust the curvature to the sandwich covariance (the default); False
-        samples the plain Gaussian likelihood of the residuals (right only for homoscedastic,
+    adjust : {"noise", "residuals", "none"}
+        ``"loss"`` only: the width (:mod:`brdf_fit.posterior.adjustment`): the fit's covariance
+        under multiplicative noise estimated from neighbour differences (default), the fit's HC3
+        sandwich of its own residuals, or the plain likelihood (right only for homoscedastic,
         independent residuals).
     """
 
@@ -86,7 +92,7 @@ class NoiseModel:
     nu: float = 4.0
     use_table_sigma: bool = True
     loss: str = "log"
-    adjust: bool = True
+    adjust: str = "noise"
 
     def __post_init__(self) -> None:
         if self.kind not in NOISE_KINDS:
@@ -103,6 +109,10 @@ class NoiseModel:
             object.__setattr__(self, "scale", v)
         if not (math.isfinite(float(self.nu)) and float(self.nu) > 0):
             raise BRDFFitError(f"Student-t nu = {self.nu!r} is impossible: expected a number > 0")
+        if self.adjust not in ADJUSTMENTS:
+            raise BRDFFitError(
+                f"noise adjust {self.adjust!r} is unknown; expected one of {', '.join(ADJUSTMENTS)}"
+            )
         if self.loss not in LOSSES:
             raise BRDFFitError(f"noise loss {self.loss!r} is unknown; expected one of {', '.join(LOSSES)}")
         if self.kind == "loss":
@@ -152,11 +162,12 @@ class NoiseModel:
     def describe(self) -> str:
         what = {
             "loss": f"the fit's '{self.loss}' residuals r ~ N(0, sigma^2)"
-            + (
-                ", curvature adjusted to the sandwich covariance (Chandler & Bate 2007)"
-                if self.adjust
-                else ""
-            ),
+            + {
+                "noise": ", width that of the fit under multiplicative noise (Chandler & Bate 2007 "
+                "adjustment)",
+                "residuals": ", width the fit's HC3 sandwich (Chandler & Bate 2007 adjustment)",
+                "none": "",
+            }[self.adjust],
             "lognormal": "log-normal (multiplicative): ln y = ln f + sigma s_i e, e ~ N(0, 1)",
             "gaussian": "Gaussian (additive): y = f + sigma s_i e, e ~ N(0, 1)",
             "student-t": f"Student-t on ln y: ln y = ln f + sigma s_i t, t ~ t(nu = {self.nu:g})",
@@ -189,7 +200,7 @@ def FitLoss(
     scale: float | str | None = None,
     *,
     per_channel: bool | None = None,
-    adjust: bool = True,
+    adjust: str = "noise",
 ) -> NoiseModel:
     """The fit's own residuals of ``loss``, Gaussian with a sampled scale (the default)."""
     return NoiseModel("loss", scale, per_channel, loss=loss, adjust=adjust)

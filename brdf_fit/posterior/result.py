@@ -148,13 +148,7 @@ class Posterior:
             )
         lines += ["", self.stats.table(), "", "correlation:", self.stats.correlation_table(), ""]
         if self.adjustment is not None and self.adjustment.names:
-            ratio = ", ".join(
-                f"{n} x{r:.2f}" for n, r in zip(self.adjustment.names, self.adjustment.sd_ratio, strict=True)
-            )
-            lines.append(
-                "width adjusted to the fit's sandwich covariance (sd relative to the plain residual "
-                f"likelihood): {ratio}"
-            )
+            lines.append(self.adjustment.describe())
         lines += ["diagnostics:", self.diagnostics.table()]
         if self.checks is not None:
             lines += ["", self.checks.table()]

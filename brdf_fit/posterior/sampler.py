@@ -319,8 +319,9 @@ def posterior(
     fit_scores = adjustment = None
     if fr is not None:  # the fit's scores: the adjustment, and the block bootstrap for every model
         at_bound = np.array([fr.held.get(k) == "bound" for k in fr.parameter_names])
-        fit_scores = sandwich_adjustment(terms, space, theta_start, at_bound)
-        if noise_m.kind == "loss" and noise_m.adjust:
+        kind = noise_m.adjust if noise_m.kind == "loss" else "noise"
+        fit_scores = sandwich_adjustment(terms, space, theta_start, at_bound, kind)
+        if noise_m.kind == "loss" and noise_m.adjust != "none":
             adjustment = fit_scores
     log_post = LogPosterior(terms, space, prior_list, None if adjustment is None else adjustment.as_pair())
     scale_hat = log_post.scale_estimate(theta_start) if space.scale_names else np.zeros(0)
@@ -383,6 +384,7 @@ def posterior(
             scale_counts[: len(space.scale_names)],
             matched=matched,
             noise_kind=noise_m.kind,
+            adjustment=adjustment,
         )
         comparison = compare_laplace(stats, lap, ess)
     comparison_mode = None if mode is None else compare_laplace(stats, mode, ess)
