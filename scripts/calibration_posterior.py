@@ -5,8 +5,8 @@ Every replicate simulates a measurement on the Cornell gonioreflectometer geomet
 of it, ``--samples``) with multiplicative log-normal noise (``data_loaders.synthetic.measure``,
 ``noise={"lognormal": s}`` for s = 2% and 5%), strips the table's sigma (the noise scale is
 unknown, as for real data), runs ``brdf_fit.posterior`` with its DEFAULT likelihood (the fit's
-``log`` loss residuals, Gaussian with a sampled scale, the curvature adjusted to the fit's HC3
-sandwich) at a fixed chain length, and records whether each parameter's central 90% interval
+``log`` loss residuals, Gaussian with a sampled scale, the width adjusted to the fit's covariance
+under multiplicative noise, its level from neighbours' pseudo-residuals) at a fixed chain length, and records whether each parameter's central 90% interval
 ``[q05, q95]`` (``post.stats.interval``) holds the target value. Two cases:
 
 - ``cook-torrance`` (well specified): the data come from the fitted model itself,
@@ -32,13 +32,20 @@ The full run (50 replicates x 2 noise levels x 2 cases = 200 posteriors, 1439 sa
 walkers x 1500 steps) took 21 minutes on 2 cores shared with other jobs (3.5-8 s per posterior);
 ``tests/test_posterior_calibration.py`` runs a smaller version.
 
-Measured (full run, seed 0), coverage of m / n / kd / ks: Cook-Torrance 2% 90 / 82 / 86 / 72 %,
-5% 92 / 78 / 84 / 86 % (goal not met: too narrow; the HC3 meat of m, n and ks rests on the ~10
-samples of the specular peak, about 2-6 effective degrees of freedom, and kd is biased by 0.2-0.5
-sd because the log loss fits the mean, not the median, of multiplicative noise); GGX 2% 100 / 100 /
-100 / 100 %, 5% 100 / 98 / 90 / 100 % (too wide: on a fixed geometry the misfit is not sampling
-noise, yet the sandwich's meat counts it; posterior sd 2-5x the replicates' sd), with
-``residuals_structured`` raised in 100% (2%) and 18% (5%) of the GGX replicates.
+Measured (full run, seed 0, 50 replicates), coverage of m / n / kd / ks:
+
+- default width (noise sandwich): Cook-Torrance 2% 86 / 84 / 88 / 80 %, 5% 94 / 88 / 86 / 90 %;
+  GGX 2% 92 / 92 / 92 / 94 %, 5% 92 / 86 / 78 / 90 % (kd of GGX at 5% is the one cell below 80 %;
+  its 95% Wilson interval is 65-87 %). The log loss fits the mean, not the median, of
+  multiplicative noise: kd and ks are biased by 0.3-0.5 of their sd, which costs a few points.
+- ``--width residuals`` (the fit's HC3 sandwich, an earlier default): Cook-Torrance 2% 90 / 82 /
+  86 / 72 %, 5% 92 / 78 / 84 / 86 % (too narrow: the HC3 meat of m, n and ks rests on the ~10
+  samples of the specular peak, 2-6 effective degrees of freedom); GGX 2% 100 / 100 / 100 / 100 %,
+  5% 100 / 98 / 90 / 100 % (too wide: on a fixed geometry the misfit is not sampling noise, yet
+  the residuals' meat counts it).
+
+``residuals_structured`` is raised in 100% (2%) and 18% (5%) of the GGX replicates and in none of
+the Cook-Torrance ones: at 5% noise the 6% misfit of the lobe hides in it.
 """
 
 from __future__ import annotations

@@ -97,11 +97,14 @@ def test_posterior_describes_the_fit_it_carries(run):
 
 
 def test_acryl_blue_luminance_runs_and_names_what_the_data_do_not_determine(measured, tmp_path_factory):
-    """acryl_blue crashed the posterior (its own weights w / y^2 spanned 6e15); without grazing
-    Fresnel data n is not determined, and the posterior says so by name."""
+    """acryl_blue crashed the posterior (its own weights w / y^2 spanned 6e15). Its n = 11.6 is the
+    lobe's misfit at work (n and Ks trade off): pinned under the noise, not across incidence
+    angles, and the posterior says so by name."""
     rc, _, out, _ = _run(measured, tmp_path_factory, "acryl_blue", "Y")
     assert rc == 0
     doc = json.loads((out / "post" / "params.json").read_text())
     warnings = {w["code"]: w["message"] for w in doc["posterior"]["warnings"]}
-    assert "posterior_is_prior" in warnings and "posterior of n " in warnings["posterior_is_prior"]
     assert "residuals_structured" in warnings  # a real measurement: the model misfits
+    assert "bootstrap_wider" in warnings and "for n" in warnings["bootstrap_wider"]
+    ratio = doc["posterior"]["checks"]["block_bootstrap"]["interval_width_ratio_to_posterior"]
+    assert ratio["n"] > 10

@@ -93,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
     import data_loaders
 
     from ..posterior import NoiseModel, posterior
+    from .fit import setup_jax
 
+    setup_jax()  # float64 and the persistent compilation cache, as brdf-fit fit
     out = args.out if args.out is not None else Path(f"{args.file.stem}-posterior")
     if args.resume and args.force:
         raise BRDFFitError("--resume and --force exclude each other: continue the chain, or start over")

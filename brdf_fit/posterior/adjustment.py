@@ -10,7 +10,9 @@ estimating equation ``sum_i w_i J_i r_i``. Two estimates of ``M`` are offered:
 
 - ``"noise"`` (the default): the multiplicative-noise model, kept out of the mode. A value
   ``y = f exp(s e)`` moves the residual by ``g_i s e`` with ``g_i = |d r / d ln y|`` at the model
-  value (``f cos / (1 + f cos)`` for the log loss), so ``M = s_c^2 sum_i w_i^2 g_i^2 J_i J_i^T``.
+  value (``f cos / (1 + f cos)`` for the log loss), so ``M = s_c^2 sum_i w_i^2 g_i^2 J_i J_i^T``,
+  and the bread is the objective's full Hessian, which a misfit's residual curvature changes
+  (White 1982).
   The relative noise ``s_c`` is estimated from differences of neighbouring residuals,
   ``s_c^2 = sum (r_i - r_j)^2 / sum (g_i^2 + g_j^2)`` over the pairs of nearest neighbours in
   ``(wi, wo)``: a smooth misfit of the lobe nearly cancels in a difference, noise does not
@@ -50,10 +52,13 @@ References
   estimators with improved finite sample properties". Journal of Econometrics 29(3).
 - White, H. 1980. "A Heteroskedasticity-Consistent Covariance Matrix Estimator and a Direct Test
   for Heteroskedasticity". Econometrica 48(4).
+- White, H. 1982. "Maximum likelihood estimation of misspecified models". Econometrica 50(1)
+  (the bread of the sandwich: the objective's Hessian).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import jax
@@ -137,27 +142,57 @@ class Adjustment:
         }
 
 
-def _residual_jacobian(
-    terms: LikelihoodTerms, space: SamplingSpace, theta_hat: np.ndarray, index: np.ndarray
-):
-    """Residuals (N, C), their Jacobian (N, C, k) in ``theta[index]`` and the model values (N, C)
-    at ``theta_hat``, float64."""
+@functools.partial(jax.jit, static_argnames="spec")
+def _residual_pieces(spec: ModelSpec, wi, wo, y, theta, index, weights):
+    """Residuals (N, C), their Jacobian (N, C, k) in ``theta[index]``, the model values (N, C) and
+    the full Hessian (k, k) of ``1/2 sum weights r^2``: the Gauss-Newton ``J^T W J`` plus
+    ``sum w r d^2 r``, which a misfit's residuals make count. Jitted: traced once per shape."""
+    geom = geometry_terms(wi, wo)
+
+    def res(v: jax.Array) -> jax.Array:
+        return loss_residuals(spec.loss, model_values(spec, theta.at[index].set(v), geom), y, geom.cos_i)
+
+    v0 = theta[index]
+    hessian = jax.hessian(lambda v: 0.5 * jnp.sum(weights * res(v) ** 2))(v0)
+    return res(v0), jax.jacfwd(res)(v0), model_values(spec, theta, geom), hessian
+
+
+def _pieces(
+    terms: LikelihoodTerms,
+    space: SamplingSpace,
+    theta: np.ndarray,
+    index: np.ndarray,
+    weights: np.ndarray | None = None,
+) -> tuple[np.ndarray, ...]:
+    """:func:`_residual_pieces` at ``theta`` in float64 NumPy (``weights`` default 1)."""
     spec = ModelSpec(
         n_channels=space.n_channels, fresnel=space.fresnel, coated=space.coated, loss=terms.noise.loss
     )
+    f64 = jnp.float64
     with jax.enable_x64(True):
-        geom = geometry_terms(jnp.asarray(terms.wi, jnp.float64), jnp.asarray(terms.wo, jnp.float64))
-        y = jnp.asarray(terms.y, jnp.float64)
-        base = jnp.asarray(theta_hat, jnp.float64)
-        idx = jnp.asarray(index)
+        w = np.ones_like(terms.y) if weights is None else weights
+        out = _residual_pieces(
+            spec,
+            jnp.asarray(terms.wi, f64),
+            jnp.asarray(terms.wo, f64),
+            jnp.asarray(terms.y, f64),
+            jnp.asarray(theta, f64),
+            jnp.asarray(index, jnp.int32),
+            jnp.asarray(w, f64),
+        )
+        return tuple(np.asarray(x) for x in out)
 
-        def res(v: jax.Array) -> jax.Array:
-            f = model_values(spec, base.at[idx].set(v), geom)
-            return loss_residuals(spec.loss, f, y, geom.cos_i)
 
-        v0 = base[idx]
-        f = model_values(spec, base, geom)
-        return np.asarray(res(v0)), np.asarray(jax.jacfwd(res)(v0)), np.asarray(f)
+def _residual_jacobian(terms: LikelihoodTerms, space: SamplingSpace, theta: np.ndarray, index: np.ndarray):
+    """Residuals (N, C), their Jacobian (N, C, k) in ``theta[index]`` and the model values (N, C)."""
+    return _pieces(terms, space, theta, index)[:3]
+
+
+def _objective_hessian(
+    terms: LikelihoodTerms, space: SamplingSpace, theta: np.ndarray, index: np.ndarray, weights: np.ndarray
+) -> np.ndarray:
+    """The full Hessian (k, k) of ``1/2 sum weights r^2`` in ``theta[index]`` at ``theta``."""
+    return _pieces(terms, space, theta, index, weights)[3]
 
 
 #: Width of the bins of theta_i that make the rings of incidence (degrees).
@@ -230,6 +265,14 @@ def _noise_scale(
 CHI2_1_MEDIAN = 0.454936423119572
 
 
+def _positive_definite(a: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(0.5 * (a + a.T))
+    except np.linalg.LinAlgError:
+        return False
+    return bool(np.all(np.isfinite(a)))
+
+
 def _weighted_optimum(
     terms: LikelihoodTerms, space: SamplingSpace, theta_hat: np.ndarray, index: np.ndarray, s2: np.ndarray
 ) -> np.ndarray:
@@ -241,7 +284,7 @@ def _weighted_optimum(
         return theta
     w = np.where(terms.keep, terms.w, 0.0) / s2
     for _ in range(GAUSS_NEWTON_STEPS):
-        r, jac = _residual_jacobian(terms, space, theta, index)
+        r, jac, _ = _residual_jacobian(terms, space, theta, index)
         r, jac = np.where(terms.keep, r, 0.0), np.where(terms.keep[..., None], jac, 0.0)
         jw = jac * w[..., None]
         try:
@@ -326,13 +369,23 @@ def sandwich_adjustment(
             lev = np.minimum(np.einsum("nck,kl,ncl->nc", jw, bread, jac), 1.0 - 1e-12)
             scores = np.einsum("nck,nc->nk", jw, r / (1.0 - lev))  # per sample: its channels share the noise
             cov_res = bread @ (scores.T @ scores) @ bread
+            # The noise sandwich takes the objective's full Hessian as its bread (White 1982): with a
+            # misfit the residuals' curvature changes it, and the adjusted likelihood, whose
+            # curvature is the full one, then has the sandwich's width (Gauss-Newton where the
+            # full Hessian is not positive definite).
             meat = np.einsum("nck,ncl->kl", jw * ((g * noise) ** 2)[..., None], jw)
-            cov_noise = bread @ meat @ bread
+            full = _objective_hessian(terms, space, theta_hat, index, w)
+            bread_noise = np.linalg.inv(full) if _positive_definite(full) else bread
+            cov_noise = bread_noise @ meat @ bread_noise
             cov_res, cov_noise = 0.5 * (cov_res + cov_res.T), 0.5 * (cov_noise + cov_noise.T)
             centre = _weighted_optimum(terms, space, theta_hat, index, s2)
             _, jac_w, _ = _residual_jacobian(terms, space, centre, index)
             jac_w = np.where(keep[..., None], jac_w, 0.0)
-            cov_model = np.linalg.inv(np.einsum("nck,ncl->kl", jac_w * (w / s2)[..., None], jac_w))
+            h_w = np.einsum("nck,ncl->kl", jac_w * (w / s2)[..., None], jac_w)
+            if kind == "noise":
+                full_w = _objective_hessian(terms, space, centre, index, w / s2)
+                h_w = full_w if _positive_definite(full_w) else h_w
+            cov_model = np.linalg.inv(h_w)
             if kind != "none":
                 a = np.linalg.cholesky(cov_model)
                 b = np.linalg.cholesky(cov_res if kind == "residuals" else cov_noise)

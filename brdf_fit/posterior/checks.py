@@ -60,6 +60,8 @@ N_DRAWS = 400
 N_BOOTSTRAP = 400
 #: ``T`` above which the residuals are called structured.
 STRUCTURE_Z = 4.0
+#: Ratio of the bootstrap's interval to the posterior's above which ``bootstrap_wider`` is raised.
+BOOTSTRAP_WIDER = 3.0
 #: A ring whose share inside the band is further than this from :data:`BAND` is reported, when
 #: the difference is also beyond :data:`RING_Z` binomial standard errors of its count.
 RING_TOLERANCE = 0.15
@@ -271,8 +273,9 @@ def posterior_checks(
                 "residuals_structured",
                 f"{100 * corr:.0f} % of the fit's residuals have the sign of their neighbour's (T = {t:.0f} "
                 f"> {STRUCTURE_Z:g}; noise: 50 %): the model's misfit, not noise, makes most of the scatter. "
-                "The intervals describe the fit's uncertainty under that misfit (the sandwich); the block "
-                "bootstrap below is the second opinion that respects the correlation within a ring",
+                "The intervals are those of the fit under the measurement noise (what a repeated measurement "
+                "would change); the block bootstrap is the second opinion that lets the misfit differ "
+                "between incidence angles",
             )
         )
     off = [
@@ -304,6 +307,17 @@ def posterior_checks(
             names = tuple(all_names[i] for i in adj.index if all_names[i] in sampled)
             keep_cols = [j for j, i in enumerate(adj.index) if all_names[i] in sampled]
             ratio = _width(theta_b[ok][:, keep_cols]) / _width(samples[:, cols])
+    wide = [(n, r) for n, r in zip(names, ratio, strict=True) if r > BOOTSTRAP_WIDER]
+    if wide:
+        warnings.append(
+            FitWarning(
+                "bootstrap_wider",
+                "the block bootstrap over incidence angles gives 90 % intervals "
+                + ", ".join(f"{r:.3g}x the posterior's for {n}" for n, r in wide)
+                + ": how the misfit differs from one incidence angle to the next, not the noise, limits "
+                "what the data say there",
+            )
+        )
     return PosteriorChecks(
         level=BAND,
         inside_share=share,

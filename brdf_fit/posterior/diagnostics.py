@@ -1,6 +1,6 @@
 """MCMC diagnostics: acceptance, autocorrelation time, ESS, split R-hat, burn-in and thinning.
 
-- **Acceptance fraction** per walker (emcee): the stretch move accepts about 0.2 to 0.5 of its
+- **Acceptance fraction** per walker (emcee): its moves accept about 0.2 to 0.5 of their
   proposals on well-behaved posteriors; a walker far below the others is stuck.
 - **Integrated autocorrelation time** ``tau`` per parameter (``emcee.autocorr.integrated_time``,
   Goodman & Weare 2010; Sokal's automatic window ``c = 5``). Its estimate is trusted only when the

@@ -124,10 +124,8 @@ def _compiled(
     loss: str = "log",
     linear: bool = False,
 ):
-    """Jitted ``components(u (K, ndim), data) -> (log_prior_terms (K, ndim), log_jac (K,), log_lik (K,))``.
-
-    One function for the checks before sampling and for emcee's calls (their sum), so that each
-    batch shape compiles once.
+    """Jitted ``components(u (K, ndim), data) -> (log_prior_terms (K, ndim), log_jac (K,), log_lik (K,))``
+    and ``total(u, data) -> log_prob (K,)``, their sum (emcee's calls).
 
     ``unit_weights``: every kept weight is 1 (no multiplication; ``masked`` is kept for the cache
     key only). Cached on everything static (built-in priors by family
@@ -195,7 +193,14 @@ def _compiled(
         ll = jax.vmap(log_lik_one, in_axes=(0, 0, None))(theta, scales, d)
         return terms, log_jac, ll
 
-    return _JitWithFallback(components, LOG_PROB_COMPILER_OPTIONS)
+    def total(u: jax.Array, d: LikelihoodData) -> jax.Array:
+        terms, log_jac, ll = components(u, d)
+        return jnp.sum(terms, axis=-1) + log_jac + ll
+
+    # emcee's calls get the sum alone: one array back from the device instead of three
+    return _JitWithFallback(components, LOG_PROB_COMPILER_OPTIONS), _JitWithFallback(
+        total, LOG_PROB_COMPILER_OPTIONS
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -376,7 +381,7 @@ class LogPosterior:
                 adjust_offset=jnp.asarray(self.adjustment[0], f64),
                 adjust=jnp.asarray(self.adjustment[1], f64),
             )
-        self._fn = _compiled(
+        self._fn, self._total = _compiled(
             space.n_channels,
             tuple(bool(x) for x in space.free),
             len(space.scale_names),
@@ -420,10 +425,7 @@ class LogPosterior:
     def __call__(self, u: np.ndarray) -> np.ndarray:
         u = np.asarray(u, dtype=np.float64)
         with jax.enable_x64(True):
-            terms, log_jac, ll = self._fn(u, self.data)
-            terms, log_jac, ll = np.asarray(terms), np.asarray(log_jac), np.asarray(ll)
-        with np.errstate(invalid="ignore"):
-            lp = terms.sum(axis=-1) + log_jac + ll
+            lp = np.asarray(self._total(u, self.data))
         self.n_calls += 1
         self.n_evaluations += u.shape[0]
         bad = np.isnan(lp)

@@ -347,7 +347,7 @@ class Priors:
     --------
     >>> p = Priors(n=Uniform(1.2, 2.0))
     >>> print(p.describe(["m", "n", "kd[Y]", "ks[Y]", "sigma"]))  # doctest: +NORMALIZE_WHITESPACE
-      m         LogUniform(0.001, 2)    (default)
+      m         LogUniform(0.0001, 2)   (default)
       n         Uniform(1.2, 2)         (user)
       kd[Y]     Uniform(0, 5)           (default)
       ks[Y]     Uniform(0, 5)           (default)

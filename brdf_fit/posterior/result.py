@@ -170,7 +170,8 @@ class Posterior:
         }
         d = {
             "method": (
-                "emcee affine-invariant ensemble sampler (stretch move), vectorised JAX log-probability"
+                "emcee ensemble sampler (differential-evolution moves unless others were given), "
+                "vectorised JAX log-probability"
             ),
             "noise": self.noise.to_dict(),
             "priors": self.priors,

@@ -100,22 +100,23 @@ class InterruptibleLogProb:
         return np.full(np.shape(u)[0], -np.inf)
 
 
-def default_moves() -> list[tuple[Any, float]]:
-    """Differential-evolution proposals, 80 % ``DEMove`` and 20 % ``DESnookerMove``.
+def default_moves() -> Any:
+    """emcee's differential-evolution proposal ``DEMove``.
 
-    The posterior of a fit is close to a correlated Gaussian; on it these proposals decorrelate
-    about three times faster than emcee's default stretch move (measured on krylon_blue, Y: an
-    integrated autocorrelation time of 20 steps instead of 60), and the split R-hat <= 1.01 of
-    every walker, which needs about 100 tau, is reached in a third of the steps.
+    The posterior of a fit is close to a correlated Gaussian; on it this proposal decorrelates
+    about four times faster than emcee's default stretch move (measured on krylon_blue, Y: an
+    integrated autocorrelation time of 16 steps instead of 60), and the split R-hat <= 1.01 of
+    every walker, which needs about 100 tau, is reached in a quarter of the steps. Mixing in 20 %
+    of ``DESnookerMove`` (ter Braak & Vrugt 2008) gave tau = 22 at 1.2x the cost per step: it
+    splits the ensemble in four (more calls) and loops over the walkers in Python.
 
     References: ter Braak, C. J. F. 2006. "A Markov Chain Monte Carlo version of the genetic
-    algorithm Differential Evolution". Statistics and Computing 16(3); ter Braak & Vrugt 2008,
-    "Differential Evolution Markov Chain with snooker updater and fewer chains", Statistics and
-    Computing 18(4); emcee documentation, "Using different moves".
+    algorithm Differential Evolution". Statistics and Computing 16(3); Nelson, B. et al. 2014,
+    ApJS 210(1) (the DEMove of emcee); emcee documentation, "Using different moves".
     """
     import emcee
 
-    return [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
+    return emcee.moves.DEMove()
 
 
 def default_nwalkers(ndim: int) -> int:
@@ -175,7 +176,8 @@ def posterior(
     table : data_loaders.BRDFTable
         The measurement (``wi, wo, values``, optional ``weights`` and ``sigma``).
     fit_result : FitResult, CookTorrance or None
-        Where the walkers start. None: fit first (least squares matched to the likelihood). A
+        The fit the posterior describes, and where the walkers start. None: fit first, as
+        ``brdf-fit fit`` does (the likelihood's loss, exact Fresnel unless ``fresnel``). A
         :class:`FitResult` also provides the Laplace approximation; a CookTorrance is a start only.
     priors : Priors or dict, optional
         Overrides of :data:`~brdf_fit.posterior.priors.DEFAULT_PRIORS` (printed with the results).
@@ -288,7 +290,7 @@ def posterior(
         raise BRDFFitError(
             f"posterior: nwalkers = {nwalkers} is too few for {ndim} sampled parameters "
             f"({', '.join(names)}): "
-            f"emcee's stretch move needs at least 2 * ndim = {2 * ndim} walkers (default max(4 ndim, 24) = "
+            f"emcee's ensemble moves need at least 2 * ndim = {2 * ndim} walkers (default max(4 ndim, 24) = "
             f"{default_nwalkers(ndim)})"
         )
     # emcee keeps every walker's position and log-probability of every step (in memory, or in

@@ -17,7 +17,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import jax
 import numpy as np
 
 from ..diagnostics import FitWarning
@@ -262,7 +261,13 @@ def initial_walkers(
 
 
 def constrained_values(space: SamplingSpace, u: np.ndarray) -> np.ndarray:
-    """Constrained values of sampled vectors (any leading shape), in NumPy float64."""
+    """Constrained values of sampled vectors (any leading shape), in NumPy float64.
+
+    ``a + exp(u)`` per entry, or ``u`` where sampled linearly (:meth:`SamplingSpace.offsets`): in
+    NumPy, so that a chain of a new length (every convergence check) compiles nothing.
+    """
     u = np.asarray(u, dtype=np.float64)
-    with jax.enable_x64(True):
-        return np.asarray(space.constrained(jax.numpy.asarray(u)))
+    off = space.offsets()
+    exp_map = np.isfinite(off)
+    with np.errstate(over="ignore"):
+        return np.where(exp_map, np.where(exp_map, off, 0.0) + np.exp(np.where(exp_map, u, 0.0)), u)
