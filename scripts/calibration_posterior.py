@@ -6,8 +6,9 @@ of it, ``--samples``) with multiplicative log-normal noise (``data_loaders.synth
 ``noise={"lognormal": s}`` for s = 2% and 5%), strips the table's sigma (the noise scale is
 unknown, as for real data), runs ``brdf_fit.posterior`` with its DEFAULT likelihood (the fit's
 ``log`` loss residuals, Gaussian with a sampled scale, the width adjusted to the fit's covariance
-under multiplicative noise, its level from neighbours' pseudo-residuals) at a fixed chain length, and records whether each parameter's central 90% interval
-``[q05, q95]`` (``post.stats.interval``) holds the target value. Two cases:
+under multiplicative noise, its level from neighbours' pseudo-residuals) at a fixed chain length,
+and records whether each parameter's central 90% interval ``[q05, q95]`` (``post.stats.interval``)
+holds the target value. Two cases:
 
 - ``cook-torrance`` (well specified): the data come from the fitted model itself,
   Cook-Torrance m = 0.2, n = 1.5, kd = 0.3, ks = 0.5 (one channel ``Y``); the target is the truth.
