@@ -39,7 +39,7 @@ def test_well_identified_posterior_agrees_with_the_laplace_approximation(identif
     names = list(post.names)
     assert names == ["m", "n", "kd[Y]", "ks[Y]", "sigma"]
     np.testing.assert_allclose(cmp.sd_ratio, 1.0, atol=0.15, err_msg=f"{cmp.table()}")
-    assert np.all(np.abs(cmp.mean_shift) < 0.25), cmp.table()
+    assert np.all(np.abs(cmp.mean_shift) < 0.2), cmp.table()
     assert cmp.max_correlation_difference < 0.1, cmp.table()
     assert cmp.adequate, cmp.table()
     # the Laplace approximation of the very posterior sampled (priors included), at its mode
