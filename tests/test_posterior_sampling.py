@@ -17,7 +17,6 @@ from posterior_cases import TRUTH, no_grazing, well_identified
 from brdf_fit.errors import BRDFFitError
 from brdf_fit.params_io import load_params
 from brdf_fit.posterior import Priors, Uniform, compare_laplace, laplace_at_mode, posterior
-from brdf_fit.posterior.priors import N_PRIOR_MAX
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +28,10 @@ def identified():
 
 @pytest.fixture(scope="module")
 def ridge():
-    return posterior(no_grazing(40.0), nwalkers=24, nsteps=2500, seed=0)
+    # The measurement-noise model and n <= 4, the setting the long runs quoted below were made in:
+    # the subject is the Laplace approximation on a curved ridge, not the default likelihood.
+    priors = Priors(n=Uniform(1.0, 4.0))
+    return posterior(no_grazing(40.0), nwalkers=24, nsteps=2500, seed=0, noise="lognormal", priors=priors)
 
 
 def test_well_identified_posterior_agrees_with_the_laplace_approximation(identified):
@@ -75,7 +77,7 @@ def test_without_grazing_angles_laplace_overstates_the_n_ks_correlation(ridge, i
     assert lo[i_n] < 1.0
     assert lo[i_ks] < 0.0
     q05, q95 = post.stats.interval("n")
-    assert 1.0 < q05 and q95 < N_PRIOR_MAX
+    assert 1.0 < q05 and q95 < 4.0
     assert not post.laplace.adequate
 
 

@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 BACKEND_GROUP = "mcmc"
-FLUSH_EVERY = 100
+FLUSH_EVERY = 500
 
 
 def _h5py():

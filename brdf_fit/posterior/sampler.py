@@ -101,7 +101,8 @@ class InterruptibleLogProb:
 
 
 def default_moves() -> Any:
-    """emcee's differential-evolution proposal ``DEMove``.
+    """emcee's differential-evolution proposal ``DEMove``, vectorised
+    (:class:`~brdf_fit.posterior.moves.DifferentialEvolution`).
 
     The posterior of a fit is close to a correlated Gaussian; on it this proposal decorrelates
     about four times faster than emcee's default stretch move (measured on krylon_blue, Y: an
@@ -114,9 +115,9 @@ def default_moves() -> Any:
     algorithm Differential Evolution". Statistics and Computing 16(3); Nelson, B. et al. 2014,
     ApJS 210(1) (the DEMove of emcee); emcee documentation, "Using different moves".
     """
-    import emcee
+    from .moves import DifferentialEvolution  # emcee is an optional dependency: imported here
 
-    return emcee.moves.DEMove()
+    return DifferentialEvolution()
 
 
 def default_nwalkers(ndim: int) -> int:
