@@ -31,8 +31,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="posterior uncertainty of the fitted parameters (emcee), with corner and trace plots",
         description=(
             "Fit the Cook-Torrance model to FILE, then sample the posterior of m, n, Kd, Ks and the noise "
-            "scale with emcee (by default from the fit's own residuals, with the width of the fit's sandwich "
-            "covariance; weakly informative priors) until the chain's criteria hold, and write "
+            "scale with emcee (by default from the fit's own residuals, with the width of the fit under "
+            "multiplicative noise; weakly informative priors) until the chain's criteria hold, and write "
             "params.json (least squares + posterior), corner.png, trace.png, predictive.png, posterior.txt "
             "and chain.h5 "
             "into --out. Existing outputs are replaced only with --force; --resume continues the chain in "

@@ -2,8 +2,8 @@
 
 1. The least-squares fit (:func:`brdf_fit.fit`) is run first unless given, as ``brdf-fit fit``
    runs it. The default likelihood is built from that fit's own residuals, its curvature adjusted
-   to the fit's sandwich covariance (:mod:`~brdf_fit.posterior.adjustment`), so that its mode is
-   the least-squares optimum and its width the fit's uncertainty.
+   to the fit's covariance under multiplicative noise (:mod:`~brdf_fit.posterior.adjustment`), so
+   that its mode is the least-squares optimum and its width the fit's uncertainty.
 2. The walkers start in a small ball in the sampling space (:mod:`~brdf_fit.posterior.space`)
    around the mode of the posterior, found from the fit (:mod:`~brdf_fit.posterior.start`).
 3. Before any sampling, specific errors in the style of emcee: too few walkers, an impossible
