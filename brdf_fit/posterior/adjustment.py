@@ -142,18 +142,19 @@ class Adjustment:
         }
 
 
-@functools.partial(jax.jit, static_argnames="spec")
-def _residual_pieces(spec: ModelSpec, wi, wo, y, theta, index, weights):
+@functools.partial(jax.jit, static_argnames=("spec", "with_hessian"))
+def _residual_pieces(spec: ModelSpec, wi, wo, y, theta, index, weights, with_hessian: bool):
     """Residuals (N, C), their Jacobian (N, C, k) in ``theta[index]``, the model values (N, C) and
     the full Hessian (k, k) of ``1/2 sum weights r^2``: the Gauss-Newton ``J^T W J`` plus
-    ``sum w r d^2 r``, which a misfit's residuals make count. Jitted: traced once per shape."""
+    ``sum w r d^2 r``, which a misfit's residuals make count (an empty array unless
+    ``with_hessian``). Jitted: traced once per shape."""
     geom = geometry_terms(wi, wo)
 
     def res(v: jax.Array) -> jax.Array:
         return loss_residuals(spec.loss, model_values(spec, theta.at[index].set(v), geom), y, geom.cos_i)
 
     v0 = theta[index]
-    hessian = jax.hessian(lambda v: 0.5 * jnp.sum(weights * res(v) ** 2))(v0)
+    hessian = jax.hessian(lambda v: 0.5 * jnp.sum(weights * res(v) ** 2))(v0) if with_hessian else v0[:0]
     return res(v0), jax.jacfwd(res)(v0), model_values(spec, theta, geom), hessian
 
 
@@ -164,7 +165,7 @@ def _pieces(
     index: np.ndarray,
     weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, ...]:
-    """:func:`_residual_pieces` at ``theta`` in float64 NumPy (``weights`` default 1)."""
+    """:func:`_residual_pieces` at ``theta`` in float64 NumPy; the Hessian with ``weights``."""
     spec = ModelSpec(
         n_channels=space.n_channels, fresnel=space.fresnel, coated=space.coated, loss=terms.noise.loss
     )
@@ -179,6 +180,7 @@ def _pieces(
             jnp.asarray(theta, f64),
             jnp.asarray(index, jnp.int32),
             jnp.asarray(w, f64),
+            weights is not None,
         )
         return tuple(np.asarray(x) for x in out)
 

@@ -7,11 +7,12 @@
   ring of incidence angle. A share far from the band's level in some rings means the model
   misses structure there, or that the noise is not the homoscedastic kind the likelihood assumed.
 - **Residual structure**: a sign test on the least-squares fit's residual and that of the nearest
-  sample (in outgoing direction) of the same incidence ring. Independent noise, symmetric but of
-  any spread (heteroscedastic, heavy-tailed), gives neighbours of the same sign half the time; a
-  smooth misfit of the lobe gives them more often. ``T = (n_same - n / 2) / sqrt(n / 4)`` over the
-  n neighbour pairs is about N(0, 1) for independent residuals (a runs test, Wald & Wolfowitz
-  1940); ``T >`` :data:`STRUCTURE_Z` raises the named warning ``residuals_structured``.
+  sample in ``(wi, wo)`` (on a gonioreflectometer: the next outgoing direction of its ring).
+  Independent noise, symmetric but of any spread (heteroscedastic, heavy-tailed), gives
+  neighbours of the same sign half the time; a smooth misfit of the lobe gives them more often.
+  ``T = (n_same - n / 2) / sqrt(n / 4)`` over the n neighbour pairs is about N(0, 1) for
+  independent residuals (a runs test, Wald & Wolfowitz 1940); ``T >`` :data:`STRUCTURE_Z` raises
+  the named warning ``residuals_structured``.
 - **Block bootstrap over incidence angles**: residuals of one ring are correlated, which no
   per-sample sandwich sees. The estimating-function bootstrap (Hu & Kalbfleisch 2000) resamples
   whole rings with replacement and takes one Gauss-Newton step from the fit,
@@ -39,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..diagnostics import FitWarning
-from .adjustment import Adjustment, incidence_rings
+from .adjustment import Adjustment, incidence_rings, neighbour_pairs
 
 __all__ = [
     "BAND",
@@ -158,20 +159,11 @@ def neighbour_structure(
     wi: np.ndarray, wo: np.ndarray, residual: np.ndarray, keep: np.ndarray
 ) -> tuple[float, float]:
     """``(share of neighbour pairs of the same sign, T)`` of residuals (N, C), each sample paired
-    with the sample of its ring whose ``wo`` is closest (a pair found from both ends counts once)."""
-    ring, _ = incidence_rings(wi)
-    pairs = []
-    for g in np.unique(ring):
-        idx = np.flatnonzero((ring == g) & keep.any(axis=1))
-        if idx.size < 2:
-            continue
-        d = wo[idx] @ wo[idx].T
-        np.fill_diagonal(d, -np.inf)
-        nn = idx[np.argmax(d, axis=1)]
-        pairs.append(np.sort(np.stack([idx, nn], axis=1), axis=1))
-    if not pairs:
+    with its nearest sample in ``(wi, wo)`` (:func:`~brdf_fit.posterior.adjustment.neighbour_pairs`:
+    on a gonioreflectometer, the next outgoing direction of its ring)."""
+    p = neighbour_pairs(wi, wo)
+    if p.shape[0] == 0:
         return float("nan"), float("nan")
-    p = np.unique(np.concatenate(pairs), axis=0)
     a, b = residual[p[:, 0]], residual[p[:, 1]]
     both = keep[p[:, 0]] & keep[p[:, 1]]
     use = both & (a != 0) & (b != 0)
