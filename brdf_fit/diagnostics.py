@@ -86,6 +86,9 @@ __all__ = [
 TRADEOFF_CORRELATION = 0.95
 #: Correlation above which any other pair is reported.
 HIGH_CORRELATION = 0.99
+#: An n (or a conductor's k) at least this large has run to the limit F -> 1 (no material's is
+#: within orders of magnitude of it; the solver stops it there, :mod:`brdf_fit.lm`).
+OPTICAL_UNBOUNDED = 1e3
 #: Scale-free condition number above which the covariance is not trusted.
 ILL_CONDITIONED = 1e8
 #: Kinds of covariance ``fit(covariance=...)`` computes.
@@ -175,6 +178,19 @@ def identifiability_warnings(
                         "Lambertian and any value fits; its standard error is reported as infinite",
                     )
                 )
+    elif runaway := [i for i in fresnel_idx if free[i] and theta[i] >= OPTICAL_UNBOUNDED]:
+        what = " and ".join(("n", "k")[int(i != 1)] for i in runaway)
+        values = ", ".join(f"{('n', 'k')[int(i != 1)]} = {theta[i]:.3g}" for i in runaway)
+        out.append(
+            FitWarning(
+                "n_unbounded",
+                f"{what} ran to the limit where the Fresnel term is 1 at every angle ({values}): the data "
+                "prefer a lobe whose strength does not rise towards grazing angles, so any larger "
+                "value fits nearly as well and the value and its standard error say nothing about the "
+                "material. Fix n if it is known (fixed={'n': 1.5}, or --fix n=1.5), or fit with "
+                "fresnel='none'",
+            )
+        )
     elif conductor:
         tradeoff = _conductor_tradeoff(theta, free, stats, ks_idx, k_idx, max_theta_d_deg)
         if tradeoff is not None:

@@ -47,6 +47,8 @@ __all__ = [
     "DEFAULT_CONDUCTOR_GRID",
     "DEFAULT_M_GRID",
     "DEFAULT_N_GRID",
+    "DIELECTRIC_N_VALUES",
+    "N_LIMIT_COLUMN",
     "default_n_grid",
     "grid_scan",
     "nnls2",
@@ -58,8 +60,15 @@ __all__ = [
 #: that a mirror-like lobe (m = 1e-3) has a grid point within a factor 1.3: from 0.005 (the
 #: earlier lower end) LM ran to max_steps with n -> 2e8 (tests/test_stability.py, mirror_m_1e-3).
 DEFAULT_M_GRID = tuple(float(x) for x in np.geomspace(5e-4, 1.0, 34))
-#: Relative index n of the grid (dielectrics from water to high-index coatings, and beyond).
-DEFAULT_N_GRID = (1.15, 1.3, 1.5, 1.8, 2.3, 3.2, 5.0, 10.0)
+#: Relative indices n of dielectrics on the grid, from water to high-index coatings and beyond.
+DIELECTRIC_N_VALUES = (1.15, 1.3, 1.5, 1.8, 2.3, 3.2, 5.0, 10.0)
+#: The grid's column for the limit n -> inf, where F = 1 at every angle (1 - F ~ 4 cos / n: within
+#: 0.4 % of it here). Data whose lobe does not brighten towards grazing angles have their optimum
+#: there, and from the dielectric columns alone LM can settle in a local minimum near n = 4.5
+#: with a cost 1.4-1.7 times higher (Cornell geometry, F = 1 data with 2 % noise).
+N_LIMIT_COLUMN = 1e3
+#: Relative index n of the grid.
+DEFAULT_N_GRID = (*DIELECTRIC_N_VALUES, N_LIMIT_COLUMN)
 #: Real part n of a conductor's complex index on the grid: metals at visible wavelengths run from
 #: silver's 0.12 to chromium's 4.4 (``../shared/data/ior.md``, after Tungsten's ComplexIorData).
 CONDUCTOR_N_VALUES = (0.2, 0.5, 1.0, 1.5, 2.5)

@@ -155,6 +155,9 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
     normal: Callable[[jax.Array, Any], tuple[jax.Array, jax.Array, jax.Array]] = eqx.field(static=True)
     #: entries from this index on are ``log`` of a quantity >= 0 (kd, ks), whose bound the tests know
     first_bounded: int = eqx.field(static=True, default=2)
+    #: entries that are ``log`` of a quantity whose limit ``+inf`` the model reaches smoothly
+    #: (n, a conductor's k: F -> 1), so that a fit can run away towards it
+    upper_limits: tuple[int, ...] = eqx.field(static=True, default=())
     norm: Callable[[PyTree], jax.Array] = eqx.field(static=True, default=optx.max_norm)
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags) -> _State:
@@ -175,14 +178,30 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         )
 
     def _at_bound(self, a, g, cost):
-        """The kd, ks heading for their bound: removing one changes the cost by at most 1e-6 of it
-        (the test of :func:`brdf_fit.engine.active_set_update`, in ``u``: ``theta g_theta = g_u``,
-        ``theta^2 h_theta = A_u``). Such a parameter is on its way to ``u -> -inf``, where no
-        step converges and its vanishing curvature would make the damped system singular: the
-        steps and tests leave it where it is, and the engine's active set then holds it at 0."""
+        """The entries the steps and tests leave where they are, heading for a limit:
+
+        - a kd or ks whose removal changes the cost by at most 1e-6 of it (the test of
+          :func:`brdf_fit.engine.active_set_update`, in ``u``: ``theta g_theta = g_u``,
+          ``theta^2 h_theta = A_u``). It is on its way to ``u -> -inf``, where no step converges
+          and its vanishing curvature would make the damped system singular; the engine's active
+          set then holds it at 0.
+        - an n (or k) on its way to ``+inf`` with at most ``FTOL_FACTOR * rtol`` of the cost left to
+          gain there: the ``ftol`` test asked of the rest of the way. F is smooth in ``v = 1/q``
+          (``q = e^u``: ``1 - F ~ 4 cos / n``), so the quadratic model in ``v`` predicts the change
+          of jumping to ``v = 0`` as ``g_u + A_u / 2`` (``dv/du = -v``). The Gauss-Newton model
+          in ``u`` never passes the tests there: the column's scale falls like ``v`` and its
+          step grows like ``1/v``, so such a fit would wander on the plateau until ``max_steps``
+          (a table whose data prefer F = 1 everywhere, reached at n ~ 1e4..1e15).
+        """
         p = g.shape[-1]
+        idx = jnp.arange(p)
         removal = -g + 0.5 * jnp.diagonal(a)
-        return (jnp.arange(p) >= self.first_bounded) & (removal <= 1e-6 * cost + 1e-30)
+        lower = (idx >= self.first_bounded) & (removal <= 1e-6 * cost + 1e-30)
+        if not self.upper_limits:
+            return lower
+        to_limit = -(g + 0.5 * jnp.diagonal(a))
+        runaway = (g < 0) & (to_limit >= 0) & (to_limit <= FTOL_FACTOR * self.rtol * cost + 1e-30)
+        return lower | (jnp.isin(idx, jnp.array(self.upper_limits)) & runaway)
 
     def _tests(self, a, g, cost, y):
         """MINPACK's ``(ftol, xtol, gtol)`` tests at a point, and whether it is near a minimum.
@@ -278,7 +297,8 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
 
 def fused_lm(spec: ModelSpec, rtol: float, atol: float) -> FusedLevenbergMarquardt:
     """The solver for ``spec``'s residuals."""
-    return FusedLevenbergMarquardt(rtol=rtol, atol=atol, normal=_Normal(spec))
+    upper = () if spec.fresnel == "none" else (1, spec.size - 1) if spec.conductor else (1,)
+    return FusedLevenbergMarquardt(rtol=rtol, atol=atol, normal=_Normal(spec), upper_limits=upper)
 
 
 class _Normal(eqx.Module):

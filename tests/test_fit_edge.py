@@ -255,7 +255,32 @@ def test_fewer_values_than_free_parameters_is_refused_not_converged():
 
 def test_more_starts_than_grid_points_is_refused(glossy):
     _, table = glossy
-    with pytest.raises(BRDFFitError, match=r"n_starts = 100000 exceeds the 272 points of the init grid"):
+    from brdf_fit.init import DEFAULT_M_GRID, DEFAULT_N_GRID
+
+    points = len(DEFAULT_M_GRID) * len(DEFAULT_N_GRID)
+    with pytest.raises(BRDFFitError, match=rf"n_starts = 100000 exceeds the {points} points of the init"):
         fit(table, n_starts=100_000)
     with pytest.raises(BRDFFitError, match=r"n_starts = 0 must be a positive integer"):
         fit(table, n_starts=0)
+
+
+@pytest.mark.parametrize("seed", [1, 5])
+def test_data_that_prefer_a_fresnel_term_of_one_converge_at_the_limit(cornell, seed):
+    # data from the n -> infinity limit (F = 1 at every angle), whose least-squares optimum (for
+    # these noise draws) is at no finite n: the fit must stop on the way, at the cost of the
+    # fresnel="none" fit (the limit model, an independent optimum), and say that n is unbounded,
+    # not wander on the plateau until max_steps; the automatic start must find it too, not the
+    # local minimum near n = 4.5 that the dielectric columns of the grid lead to
+    truth = bf.CookTorrance(m=0.2, kd=[0.3], ks=[0.3], n=1.5, fresnel="none")
+    table = synthetic.measure(truth, *cornell, ["Y"], noise={"lognormal": 0.02}, seed=seed)
+    limit = fit(table, fresnel="none")
+    for r in (fit(table, init={"m": 0.2, "n": 1.5, "kd": 0.3, "ks": 0.3}), fit(table)):
+        assert r.status == "converged" and r.steps < 120
+        assert r.params.n >= 1e3
+        assert "n_unbounded" in r.warning_codes and "n_ks_tradeoff" not in r.warning_codes
+        assert abs(r.cost - limit.cost) <= 1e-8 * limit.cost
+        np.testing.assert_allclose(
+            [r.params.m, r.params.kd[0], r.params.ks[0]],
+            [limit.params.m, limit.params.kd[0], limit.params.ks[0]],
+            rtol=1e-4,
+        )

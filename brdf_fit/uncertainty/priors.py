@@ -70,7 +70,7 @@ from jax.typing import ArrayLike
 from ..arguments import M_MAX
 from ..diagnostics import FitWarning
 from ..errors import BRDFFitError
-from ..init import DEFAULT_N_GRID
+from ..init import DIELECTRIC_N_VALUES
 from ..transforms import n_lower
 
 __all__ = [
@@ -90,8 +90,9 @@ __all__ = [
 ]
 
 _LOG_2PI = math.log(2.0 * math.pi)
-#: The upper end of the default prior of n: twice the end of the fit's start grid.
-N_PRIOR_MAX = 2.0 * max(DEFAULT_N_GRID)
+#: The upper end of the default prior of n: twice the largest dielectric of the fit's start grid
+#: (whose last column, n = 1e3, stands for the limit F = 1, not for a material).
+N_PRIOR_MAX = 2.0 * max(DIELECTRIC_N_VALUES)
 #: Prior mass inside the posterior's 90 % interval above which the posterior "is its prior".
 PRIOR_DOMINATED_MASS = 0.5
 #: A mode closer to a prior bound than this many posterior sd lies "on the bound".
