@@ -374,7 +374,8 @@ def gauss_newton_stats(jac_theta, residuals, free, kind: Any = "robust") -> dict
     Held parameters (``free`` false) get 0 variance; free ones with a zero column get ``inf``.
 
     By the SVD of the column-normalised Jacobian ``Jn = U S V^T`` (Golub & Van Loan 2013, sec.
-    5.3.6): ``(Jn^T Jn)^-1 = V S^-2 V^T``, the leverages are the row norms of ``U``, and the
+    5.3.6; from the QR of Jn): ``(Jn^T Jn)^-1 = V S^-2 V^T``, the leverages are the row norms of
+    ``U = Jn V S^-1``, and the
     condition number is ``S_max / S_min`` -- resolved to ~1e16 in float64, where the eigenvalues of
     ``Jn^T Jn`` resolve it only to ~1e8 (the threshold :data:`ILL_CONDITIONED` sits there).
     Unidentified columns are zeroed: their singular values are 0 and sort last, so the first
@@ -397,8 +398,10 @@ def gauss_newton_stats(jac_theta, residuals, free, kind: Any = "robust") -> dict
     # fewer rows than parameters: zero rows added, so that there are P singular values (the extra
     # ones are 0 and the parameters they belong to undetermined)
     jn_rows = jnp.concatenate([jn, jnp.zeros((max(p - m_rows, 0), p), jn.dtype)]) if m_rows < p else jn
-    us, sv, vt = jnp.linalg.svd(jn_rows, full_matrices=False)
-    us = us[:m_rows]
+    # The SVD of Jn through a Householder QR (Golub & Van Loan 2013, sec. 5.4.5): the singular
+    # values and right vectors of the P x P factor R are those of Jn to working precision, and
+    # the QR of a tall matrix costs a fraction of its SVD with U (about 1/4 at 100,000 x 4)
+    _, sv, vt = jnp.linalg.svd(jnp.linalg.qr(jn_rows, mode="r"))
     keep = jnp.arange(p) < n_id  # the identified block's singular triplets
     s_min = jnp.min(jnp.where(keep, sv, jnp.inf))
     cond = jnp.where((n_id > 0) & (s_min > 0), sv[0] / jnp.where(s_min > 0, s_min, 1.0), jnp.inf)
@@ -407,6 +410,8 @@ def gauss_newton_stats(jac_theta, residuals, free, kind: Any = "robust") -> dict
     singular = (n_id > 0) & ~(s_min > 0)
 
     def robust_cov():
+        # leverages: the row norms of U = Jn V S^-1 over the identified block
+        us = (jn @ vt.T) * jnp.sqrt(inv_s2)
         lev = jnp.minimum(jnp.sum(jnp.where(keep, us * us, 0.0), axis=1), 1.0 - 1e-12)
         return bread @ ((jn * (r * r / (1.0 - lev) ** 2)[:, None]).T @ jn) @ bread
 

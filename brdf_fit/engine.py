@@ -100,10 +100,14 @@ class EngineConfig(eqx.Module):
     rounds: int = eqx.field(static=True, default=MAX_ACTIVE_SET_ROUNDS)
 
 
-def diagnose(spec: ModelSpec, theta: jax.Array, data: ProblemData) -> dict[str, jax.Array]:
-    """Residuals, Jacobian d r / d theta, model values and lobe coverage at ``theta``; jit/vmap-able."""
+def diagnose(
+    spec: ModelSpec, theta: jax.Array, data: ProblemData, r_jac: tuple[jax.Array, jax.Array] | None = None
+) -> dict[str, jax.Array]:
+    """Residuals, Jacobian d r / d theta, model values and lobe coverage at ``theta``; jit/vmap-able.
+    ``r_jac``: :func:`brdf_fit.jacobian.residuals_and_jacobian_theta` at ``theta`` when the caller
+    has it."""
     geom = data.geom
-    r, jac = residuals_and_jacobian_theta(spec, theta, data)
+    r, jac = residuals_and_jacobian_theta(spec, theta, data) if r_jac is None else r_jac
     m, n, kd, ks = spec.split(theta)
     k = spec.k_of(theta)
     a, b = linear_basis(spec, m, n, geom, k)
@@ -352,8 +356,8 @@ def starts(
 def active_set_step(cfg: EngineConfig, base: ProblemData, theta: jax.Array, free: jax.Array):
     """``(theta, free, changed)`` after one hold / release pass at ``theta`` (no change if not finite)."""
     finite = jnp.all(jnp.isfinite(theta))
-    dg = diagnose(cfg.spec, _safe(theta), base)
-    theta1, free1, changed = active_set_update(theta, dg["jac"], dg["r"], free, ~base.free, xp=jnp)
+    r, jac = residuals_and_jacobian_theta(cfg.spec, _safe(theta), base)
+    theta1, free1, changed = active_set_update(theta, jac, r, free, ~base.free, xp=jnp)
     return theta1, free1, changed & finite
 
 
@@ -403,6 +407,8 @@ def _rounds(
 
     Returns ``(theta, free, code, steps, rounds, dg, log)``: ``dg`` is
     :func:`diagnose` at ``theta``, ``log`` the first solve's (theta, code, cost) per start.
+    The loop carries the residuals and Jacobian of each round's answer (what the active set
+    needs); the metrics of :func:`diagnose` are computed once, at the last.
     """
     spec, k = cfg.spec, theta_k.shape[0]
 
@@ -412,18 +418,19 @@ def _rounds(
         )
         best = best_start(code, cost, real_k)
         theta, free = th[best], free_k[best]
-        dg = diagnose(spec, _safe(theta), base)
-        theta1, free1, changed = active_set_update(theta, dg["jac"], dg["r"], free, ~base.free, xp=jnp)
+        rj = residuals_and_jacobian_theta(spec, _safe(theta), base)
+        theta1, free1, changed = active_set_update(theta, rj[1], rj[0], free, ~base.free, xp=jnp)
         finite = jnp.all(jnp.isfinite(theta))
         steps = jnp.sum(jnp.where(real_k, steps, 0))
         code = code.astype(jnp.int32)
-        return (th, code, cost), theta, free, code[best], steps, dg, theta1, free1, changed & finite, finite
+        return (th, code, cost), theta, free, code[best], steps, rj, theta1, free1, changed & finite, finite
 
     # the carry's first values (overwritten by the first iteration; shapes only, no second trace of
     # the solver: tracing optimistix is a good part of the compile time)
     int0 = jnp.zeros((), jnp.int32)
     dg0 = jax.tree_util.tree_map(
-        lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(lambda t: diagnose(spec, t, base), theta_k[0])
+        lambda x: jnp.zeros(x.shape, x.dtype),
+        jax.eval_shape(lambda t: residuals_and_jacobian_theta(spec, t, base), theta_k[0]),
     )
     log0 = (jnp.zeros_like(theta_k), jnp.zeros(k, jnp.int32), jnp.zeros(k, theta_k.dtype))
     init = (int0, theta_k, free_k, real, int0, theta_k[0], free_k[0], int0, dg0, jnp.array(True), log0, int0)
@@ -454,8 +461,8 @@ def _rounds(
         )
 
     st = jax.lax.while_loop(more, body, init)
-    _, _, _, _, steps, theta, free, code, dg, _, log, rounds = st
-    return theta, free, code, steps, rounds, dg, log
+    _, _, _, _, steps, theta, free, code, rj, _, log, rounds = st
+    return theta, free, code, steps, rounds, diagnose(spec, _safe(theta), base, rj), log
 
 
 def fit_table(

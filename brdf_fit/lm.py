@@ -14,8 +14,7 @@ BRDF fit of a few parameters and thousands of residuals that costs in two places
 
 :class:`FusedLevenbergMarquardt` is an :class:`optimistix.AbstractLeastSquaresSolver` that gets
 ``(cost, A, g)`` in one pass over the samples from the closed-form Jacobian
-(:func:`normal_equations`, written as elementwise products reduced over the samples, which XLA
-can fuse with the model into one loop instead of storing the (M, P) Jacobian). It solves the
+(:func:`normal_equations`; no linear operator over the (M, P) Jacobian is built). It solves the
 damped P x P system by an unrolled Cholesky factorisation (vectorised over a batch of fits,
 where a batched LAPACK call would loop), and stops on the tests of MINPACK's ``lmder``
 (Moré 1978), asked of the undamped Gauss-Newton step ``-A^-1 g`` at each accepted point rather
@@ -87,15 +86,13 @@ def normal_equations(
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(cost, A, g)`` at the unconstrained ``u``: ``1/2 r^T r``, ``J^T J`` (P, P) and ``J^T r`` (P,).
 
-    The sums are written as elementwise products reduced over the samples, so that XLA computes
-    them in the loop that evaluates the model and its closed-form Jacobian
-    (:func:`brdf_fit.jacobian.residuals_and_jacobian`).
+    The (M, P) Jacobian is the closed form (:func:`brdf_fit.jacobian.residuals_and_jacobian`);
+    the reductions are matrix products, which XLA's CPU backend runs faster than the same sums
+    written as elementwise products (measured: 6 against 10 ms for 1,024 tables of 1,439 samples,
+    equal at 100,000 samples and at 64).
     """
     r, jac = residuals_and_jacobian(spec, u, data)
-    cost = 0.5 * jnp.sum(r * r)
-    a = jnp.sum(jac[:, :, None] * jac[:, None, :], axis=0)
-    g = jnp.sum(jac * r[:, None], axis=0)
-    return cost, a, g
+    return 0.5 * jnp.dot(r, r), jac.T @ jac, jac.T @ r
 
 
 def solve_spd(m: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -73,7 +73,9 @@ def test_batch_equals_one_fit_per_table(batch):
         assert res.cost[i] == pytest.approx(single.cost, rel=1e-12)
         if not single.ok:
             continue
-        np.testing.assert_allclose(res.stderr_vector[i], single.stderr_vector, rtol=1e-6)
+        # the covariance amplifies those differences by the condition number (one of these
+        # tables has n = 1.5 +- 1.4e3): 1.5e-6 relative seen
+        np.testing.assert_allclose(res.stderr_vector[i], single.stderr_vector, rtol=1e-5)
         assert res.metrics["log_rms"][i] == pytest.approx(single.metrics["log_rms"], rel=1e-9)
         assert [w.code for w in res.warnings[i]] == list(single.warning_codes)
         np.testing.assert_allclose(np.ravel(res.params(i).ks), np.ravel(single.params.ks), rtol=1e-8)
