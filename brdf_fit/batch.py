@@ -13,6 +13,12 @@ table does not depend on how many devices share the batch or which tables are be
 ``vmap`` a table that has converged stops changing while others iterate (``tests/test_batch.py``
 checks two forced host devices against one, and each table against ``fit``).
 
+Under ``vmap`` a chunk's solve runs as long as its slowest table, and a few tables of a texture
+(noisy, 64 samples) need ten times the steps of the median one. With the default solver the
+tables are first solved with at most :data:`FIRST_PASS_STEPS` steps per solve; those where a
+solve reached it are solved again from their start with ``max_steps``, in chunks of their own.
+A table's answer is the one a single pass gives.
+
 The one difference from :func:`brdf_fit.fit` is the default ``n_starts=1`` (for speed), and the
 solvers: those that run inside jit (:data:`brdf_fit.engine.ENGINE_SOLVERS`).
 """
@@ -48,8 +54,14 @@ from .transforms import parameter_names
 
 __all__ = ["DEFAULT_CHUNK_PER_DEVICE", "BatchFitResult", "fit_batch"]
 
-#: Tables per device and compiled call when ``chunk_size`` is not given.
-DEFAULT_CHUNK_PER_DEVICE = 64
+#: Tables per device and compiled call when ``chunk_size`` is not given (at most).
+DEFAULT_CHUNK_PER_DEVICE = 256
+#: Values (samples x channels) per device and compiled call, at most, when ``chunk_size`` is not
+#: given (a chunk holds the (N C, P) Jacobian of each of its tables).
+CHUNK_VALUES = 2**19
+#: Steps per solve of the first pass over the tables (module docstring); the tables that reach
+#: it are solved again with ``max_steps``.
+FIRST_PASS_STEPS = 16
 
 
 def fit_batch(
@@ -87,8 +99,9 @@ def fit_batch(
         Devices to shard the batch over (default: all of ``jax.devices()``). The batch is padded
         to a multiple of their number.
     chunk_size : int, optional
-        Tables per compiled call (default :data:`DEFAULT_CHUNK_PER_DEVICE` per device): one
-        compilation serves all chunks; ``progress`` shows a bar over them.
+        Tables per compiled call (default :data:`DEFAULT_CHUNK_PER_DEVICE` per device, fewer for
+        tables of more than :data:`CHUNK_VALUES` / 256 values): one compilation serves all
+        chunks; ``progress`` shows a bar over them.
     Other parameters
         As in :func:`brdf_fit.fit` (``n_starts`` defaults to 1 here).
 
@@ -122,13 +135,14 @@ def fit_batch(
 
     devices = list(jax.devices() if devices is None else devices)
     n_dev = len(devices)
-    # vmap-ed solves run as long as their slowest table; on CPU, chunks of ~64 tables per device
-    # are faster than one big batch (measured: 1024 tables in chunks of 64 take ~2/3 of the time
-    # of chunks of 256). Give a larger chunk_size on accelerators.
-    chunk = DEFAULT_CHUNK_PER_DEVICE * n_dev if chunk_size is None else max(int(chunk_size), 1)
+    # With the two passes (module docstring) a chunk of 256 tables per device beats 64 and 1,024 on
+    # CPU (per-texel tables of 64 samples: 1.46 s against 1.81 s for 128 and 1.37-1.84 s for 512;
+    # 1,024 Cornell tables: 0.66 s against 0.71 s for 64); the values in a chunk are capped so that
+    # its Jacobians stay within some tens of MB. Give a larger chunk_size on accelerators.
+    per_device = max(1, min(DEFAULT_CHUNK_PER_DEVICE, CHUNK_VALUES // (y.shape[1] * y.shape[2])))
+    chunk = per_device * n_dev if chunk_size is None else max(int(chunk_size), 1)
     chunk = min(chunk, b)
     chunk = -(-chunk // n_dev) * n_dev  # a multiple of the device count
-    n_chunks = -(-b // chunk)
     n = y.shape[1]
     subsample = n > 2 * engine.SUBSAMPLE_SIZE
     cfg = engine.EngineConfig(
@@ -147,41 +161,53 @@ def fit_batch(
     robust = jnp.asarray(covariance == "robust")
     p = spec.size
     bar = progress_bar(progress, total=b, desc="fit_batch", unit="table")
-    parts = []
-    for k in range(n_chunks):
-        sl = slice(k * chunk, min((k + 1) * chunk, b))
-        y_k, w_k = y[sl], w[sl]
-        pad = chunk - y_k.shape[0]
-        if pad:  # repeat the last table; its copies are dropped below
-            y_k = np.concatenate([y_k, np.repeat(y_k[-1:], pad, 0)])
-            w_k = np.concatenate([w_k, np.repeat(w_k[-1:], pad, 0)])
-        if subsample:
-            rows_k = np.stack(
-                [
-                    engine.subsample_rows(yt, wt, engine.SUBSAMPLE_SIZE)
-                    for yt, wt in zip(y_k, w_k, strict=True)
-                ]
-            )
-        else:
-            rows_k = np.zeros((chunk, 1), int)
-        per_table = [
-            jnp.asarray(y_k, dtype),
-            jnp.asarray(w_k, dtype),
-            jnp.zeros((chunk, 1, p), dtype),  # the starts come from the grid
-            jnp.asarray(rows_k),
-        ]
-        out = _per_device(run, devices, shared, shared_after, per_table, robust)
-        parts.append({key: v[: chunk - pad] for key, v in out.items()})
-        bar.update(chunk - pad)
+
+    def solve_tables(index: np.ndarray, cap: int, on_chunk) -> dict[str, np.ndarray]:
+        parts = []
+        for k in range(0, index.size, chunk):
+            sel = index[k : k + chunk]
+            pad = chunk - sel.size
+            sel = np.concatenate([sel, np.repeat(sel[-1:], pad)])  # copies of the last, dropped below
+            y_k, w_k = y[sel], w[sel]
+            if subsample:
+                rows_k = np.stack(
+                    [
+                        engine.subsample_rows(yt, wt, engine.SUBSAMPLE_SIZE)
+                        for yt, wt in zip(y_k, w_k, strict=True)
+                    ]
+                )
+            else:
+                rows_k = np.zeros((chunk, 1), int)
+            per_table = [
+                jnp.asarray(y_k, dtype),
+                jnp.asarray(w_k, dtype),
+                jnp.zeros((chunk, 1, p), dtype),  # the starts come from the grid
+                jnp.asarray(rows_k),
+            ]
+            after = [robust, jnp.asarray(cap, jnp.int32)]
+            out = _per_device(run, devices, shared, shared_after, per_table, after)
+            parts.append({key: v[: chunk - pad] for key, v in out.items()})
+            on_chunk(chunk - pad)
+        return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
+
+    # A vmap-ed solve runs as long as its slowest table: the default solver first runs every table
+    # with at most FIRST_PASS_STEPS steps per solve, then solves the few that reached that again,
+    # from their start, with max_steps (the same program; a table's answer is that of one pass).
+    first_cap = min(FIRST_PASS_STEPS, int(max_steps)) if solver == "lm" else int(max_steps)
+    res = solve_tables(np.arange(b), first_cap, bar.update)
+    again = np.flatnonzero(res["capped"]) if first_cap < int(max_steps) else np.zeros(0, int)
+    if again.size:
+        redo = solve_tables(again, int(max_steps), lambda _: None)
+        for key, v in redo.items():
+            res[key][again] = v
     bar.close()
-    res = {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
     return _assemble(
         res, spec, held_user, names, chans, loss, solver, max_steps, t_start, n_dev, (wi, wo, y, w), mg,
         covariance,
     )  # fmt: skip
 
 
-def _per_device(run, devices, shared, shared_after, per_table, robust) -> dict[str, np.ndarray]:
+def _per_device(run, devices, shared, shared_after, per_table, after) -> dict[str, np.ndarray]:
     """One chunk split evenly over ``devices``: each runs the program on its share (module
     docstring); the outputs in the order of the tables."""
     n_dev = len(devices)
@@ -190,7 +216,7 @@ def _per_device(run, devices, shared, shared_after, per_table, robust) -> dict[s
     for d, device in enumerate(devices):
         put = lambda x, device=device: jax.device_put(x, device)  # noqa: E731
         share = [put(x[d * size : (d + 1) * size]) for x in per_table]
-        outs.append(run(*map(put, shared), *share[:2], *map(put, shared_after), *share[2:], put(robust)))
+        outs.append(run(*map(put, shared), *share[:2], *map(put, shared_after), *share[2:], *map(put, after)))
     return {key: np.concatenate([np.asarray(o[key]) for o in outs]) for key in outs[0]}
 
 

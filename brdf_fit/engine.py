@@ -38,7 +38,7 @@ from .init import grid_scan, select_starts_jax
 from .jacobian import ResidualFn, residuals_and_jacobian_theta
 from .losses import linear_weights, log_residuals
 from .residuals import ModelSpec, ProblemData, geometry_terms, linear_basis, residuals_theta
-from .solvers import NONFINITE, SUCCESS, make_optx_solver, optx_solve_one
+from .solvers import MAX_STEPS, NONFINITE, SUCCESS, make_optx_solver, optx_solve_one
 from .transforms import N_LOWER, to_constrained, to_unconstrained
 
 __all__ = [
@@ -268,14 +268,23 @@ def with_masks(data: ProblemData, free: Any, fixed: Any) -> ProblemData:
     )
 
 
-def _solver_one(cfg: EngineConfig) -> Callable[[jax.Array, ProblemData], tuple[jax.Array, ...]]:
-    """``solve(u0 (P,), data) -> (u, code, steps, cost)`` for one start, pure and vmap-able."""
+def _solver_one(
+    cfg: EngineConfig, step_cap: jax.Array
+) -> Callable[[jax.Array, ProblemData], tuple[jax.Array, ...]]:
+    """``solve(u0 (P,), data) -> (u, code, steps, cost)`` for one start, pure and vmap-able.
+    ``step_cap`` (traced): the default solver's :attr:`~brdf_fit.lm.FusedLevenbergMarquardt.step_cap`
+    (the others stop at ``cfg.max_steps`` only)."""
     fn = ResidualFn(cfg.spec)
     if cfg.solver == "jaxopt-lm":
         from .solvers import jaxopt_solve_one
 
         return functools.partial(jaxopt_solve_one, fn, max_steps=cfg.max_steps, xtol=cfg.rtol, gtol=cfg.atol)
-    solver = make_optx_solver(cfg.solver, cfg.rtol, cfg.atol, cfg.spec)
+    if cfg.solver == "lm":
+        from .lm import fused_lm
+
+        solver = fused_lm(cfg.spec, cfg.rtol, cfg.atol, step_cap)
+    else:
+        solver = make_optx_solver(cfg.solver, cfg.rtol, cfg.atol, cfg.spec)
     return lambda u0, data: optx_solve_one(solver, fn, u0, data, cfg.max_steps)
 
 
@@ -405,8 +414,9 @@ def _rounds(
     copies of the new start) up to ``cfg.rounds`` times. One ``while_loop`` whose body holds the
     one solver of the program, traced once (two solvers would double the compile time).
 
-    Returns ``(theta, free, code, steps, rounds, dg, log)``: ``dg`` is
-    :func:`diagnose` at ``theta``, ``log`` the first solve's (theta, code, cost) per start.
+    Returns ``(theta, free, code, steps, rounds, dg, log, capped)``: ``dg`` is
+    :func:`diagnose` at ``theta``, ``log`` the first solve's (theta, code, cost) per start,
+    ``capped`` whether any solve stopped at its step limit.
     The loop carries the residuals and Jacobian of each round's answer (what the active set
     needs); the metrics of :func:`diagnose` are computed once, at the last.
     """
@@ -423,7 +433,9 @@ def _rounds(
         finite = jnp.all(jnp.isfinite(theta))
         steps = jnp.sum(jnp.where(real_k, steps, 0))
         code = code.astype(jnp.int32)
-        return (th, code, cost), theta, free, code[best], steps, rj, theta1, free1, changed & finite, finite
+        capped = jnp.any((code == MAX_STEPS) & real_k)
+        out = (th, code, cost), theta, free, code[best], steps, rj, theta1, free1, changed & finite, finite
+        return *out, capped
 
     # the carry's first values (overwritten by the first iteration; shapes only, no second trace of
     # the solver: tracing optimistix is a good part of the compile time)
@@ -434,14 +446,17 @@ def _rounds(
     )
     log0 = (jnp.zeros_like(theta_k), jnp.zeros(k, jnp.int32), jnp.zeros(k, theta_k.dtype))
     init = (int0, theta_k, free_k, real, int0, theta_k[0], free_k[0], int0, dg0, jnp.array(True), log0, int0)
+    init = (*init, jnp.array(False))
 
     def more(st):
         i, changed = st[0], st[9]
         return (i == 0) | (changed & (i <= cfg.rounds))
 
     def body(st):
-        i, theta_k, free_k, real_k, steps, _, _, _, _, _, log, rounds = st
-        log1, theta, free, code, s, dg, theta1, free1, changed, finite = iteration(theta_k, free_k, real_k)
+        i, theta_k, free_k, real_k, steps, _, _, _, _, _, log, rounds, capped = st
+        log1, theta, free, code, s, dg, theta1, free1, changed, finite, cap = iteration(
+            theta_k, free_k, real_k
+        )
         log = jax.tree_util.tree_map(lambda a, b: jnp.where(i == 0, a, b), log1, log)
         counted = (i < cfg.rounds) & finite  # the pass after the last re-solve is not a round
         copies = (jnp.broadcast_to(theta1, (k, theta1.size)), jnp.broadcast_to(free1, (k, free1.size)))
@@ -458,11 +473,12 @@ def _rounds(
             changed & (i < cfg.rounds),
             log,
             rounds + counted.astype(jnp.int32),
+            capped | cap,
         )
 
     st = jax.lax.while_loop(more, body, init)
-    _, _, _, _, steps, theta, free, code, rj, _, log, rounds = st
-    return theta, free, code, steps, rounds, diagnose(spec, _safe(theta), base, rj), log
+    _, _, _, _, steps, theta, free, code, rj, _, log, rounds, capped = st
+    return theta, free, code, steps, rounds, diagnose(spec, _safe(theta), base, rj), log, capped
 
 
 def fit_table(
@@ -478,6 +494,7 @@ def fit_table(
     theta_init: jax.Array,
     rows: jax.Array,
     robust: jax.Array,
+    step_cap: jax.Array,
 ) -> dict[str, jax.Array]:
     """The fit of one table (pure; ``vmap`` over ``y, w, theta_init, rows`` for a batch).
 
@@ -500,13 +517,16 @@ def fit_table(
     robust : () bool
         The covariance: the sandwich (True) or ``s^2 (J^T J)^-1``, data so that one program
         serves both.
+    step_cap : () int
+        Steps per solve of the default solver (at most ``cfg.max_steps``; data, as ``robust``).
 
     Returns
     -------
-    dict of arrays: those of :func:`answer`, ``steps`` and ``rounds``, and the starts
-    (``start_theta0, start_theta, start_cost, start_code, start_real``).
+    dict of arrays: those of :func:`answer`, ``steps`` and ``rounds``, the starts
+    (``start_theta0, start_theta, start_cost, start_code, start_real``), and ``capped``: a solve
+    stopped at ``step_cap`` (the table is to be solved again with a larger one).
     """
-    solve = _solver_one(cfg)
+    solve = _solver_one(cfg, step_cap)
     base, base_starts = problems(cfg, wi, wo, y, w, free_user, fixed_vals, rows)
     theta0, free0, real = starts(cfg, base_starts, m_grid, n_grid, theta_init)
     if cfg.subsample:
@@ -516,13 +536,14 @@ def fit_table(
         )(theta0, free0)
         best = best_start(code_k, cost_k, real)
         start = jnp.where(jnp.all(jnp.isfinite(th[best])), th[best], theta0[best])
-        theta, free, code, steps, rounds, dg, _ = _rounds(
+        theta, free, code, steps, rounds, dg, _, capped = _rounds(
             cfg, solve, base, start[None], free0[best][None], jnp.ones(1, bool)
         )
         steps = steps + jnp.sum(jnp.where(real, steps_k, 0)).astype(jnp.int32)
+        capped = capped | jnp.any((code_k == MAX_STEPS) & real)
         log = (th, code_k, cost_k)
     else:
-        theta, free, code, steps, rounds, dg, log = _rounds(cfg, solve, base, theta0, free0, real)
+        theta, free, code, steps, rounds, dg, log, capped = _rounds(cfg, solve, base, theta0, free0, real)
     out = answer(cfg, base, theta, free, code, robust, dg)
     th, code_k, cost_k = log
     out.update(
@@ -533,17 +554,20 @@ def fit_table(
         start_cost=jnp.where(jnp.isfinite(cost_k), cost_k, jnp.inf),
         start_code=code_k,
         start_real=real,
+        capped=capped,
     )
     return out
 
 
 def _batched(cfg: EngineConfig) -> Callable[..., dict[str, jax.Array]]:
     """:func:`fit_table` over a batch: ``y, w (B, N, C), theta_init (B, K, P), rows (B, S)``; the
-    directions, masks, grid and ``robust`` are shared."""
+    directions, masks, grid, ``robust`` and ``step_cap`` are shared."""
 
-    def run(wi, wo, y, w, free_user, fixed_vals, m_grid, n_grid, theta_init, rows, robust):
+    def run(wi, wo, y, w, free_user, fixed_vals, m_grid, n_grid, theta_init, rows, robust, step_cap):
         def one(y1, w1, t1, r1):
-            return fit_table(cfg, wi, wo, y1, w1, free_user, fixed_vals, m_grid, n_grid, t1, r1, robust)
+            return fit_table(
+                cfg, wi, wo, y1, w1, free_user, fixed_vals, m_grid, n_grid, t1, r1, robust, step_cap
+            )
 
         return jax.vmap(one)(y, w, theta_init, rows)
 

@@ -194,6 +194,7 @@ def fit(
         jnp.asarray(theta_init[None], dtype),
         jnp.asarray(rows[None]),
         jnp.asarray(covariance == "robust"),
+        jnp.asarray(int(max_steps), jnp.int32),
     )
     if solver in engine.ENGINE_SOLVERS:
         out = engine.run_batch(cfg, *arrays)
@@ -337,10 +338,11 @@ def _present(
 
 
 def _host_solves(
-    cfg: engine.EngineConfig, wi, wo, y, w, free_user, fixed_vals, mg, ng, theta_init, rows, robust
+    cfg: engine.EngineConfig, wi, wo, y, w, free_user, fixed_vals, mg, ng, theta_init, rows, robust, step_cap
 ):
     """The engine's pipeline with SciPy's solvers, which run on the host: the same starts, the same
-    best-start choice, active set and answer (jitted), with the solves in between on the host."""
+    best-start choice, active set and answer (jitted), with the solves in between on the host
+    (``step_cap`` is the default solver's: unused)."""
     y, w, theta_init, rows = y[0], w[0], theta_init[0], rows[0]
     base, base_starts = _problems_jit(cfg, wi, wo, y, w, free_user, fixed_vals, rows)
     theta0, free0, real = (np.asarray(x) for x in _starts_jit(cfg, base_starts, mg, ng, theta_init))
@@ -384,6 +386,7 @@ def _host_solves(
         start_cost=np.where(np.isfinite(cost_k), cost_k, np.inf),
         start_code=code_k,
         start_real=real,
+        capped=np.asarray(False),
     )
     return {k: v[None] for k, v in out.items()}
 

@@ -156,6 +156,11 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
     #: (n, a conductor's k: F -> 1), so that a fit can run away towards it
     upper_limits: tuple[int, ...] = eqx.field(static=True, default=())
     norm: Callable[[PyTree], jax.Array] = eqx.field(static=True, default=optx.max_norm)
+    #: steps after which the solve stops with ``nonlinear_max_steps_reached`` (an array, traced:
+    #: one compiled program serves every cap; None: optimistix's ``max_steps`` alone).
+    #: :func:`brdf_fit.fit_batch` runs its tables with a small cap first and solves the few that
+    #: reach it again with the full one, so that they do not hold a whole vmap-ed chunk.
+    step_cap: Any = None
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags) -> _State:
         del fn, options, f_struct, aux_struct, tags
@@ -266,6 +271,9 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         # multistart drops it instead of waiting for max_steps.
         stuck = ~accept & (mu > MU_MAX)
         result = optx.RESULTS.where(stuck & ~state.near, optx.RESULTS.stagnation, optx.RESULTS.successful)
+        capped = jnp.array(False) if self.step_cap is None else state.num_steps + 1 >= self.step_cap
+        capped = capped & ~converged & ~stuck
+        result = optx.RESULTS.where(capped, optx.RESULTS.nonlinear_max_steps_reached, result)
         mu = jnp.minimum(mu, MU_MAX)
 
         pick = lambda new, old: jnp.where(accept, new, old)  # noqa: E731
@@ -278,7 +286,7 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
             nu=nu,
             num_steps=state.num_steps + 1,
             near=pick(near, state.near),
-            terminate=converged | stuck,
+            terminate=converged | stuck | capped,
             result=result,
         )
         return jnp.where(accept, y_new, y), new_state, None
@@ -292,10 +300,12 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         return y, aux, {"num_steps": state.num_steps}
 
 
-def fused_lm(spec: ModelSpec, rtol: float, atol: float) -> FusedLevenbergMarquardt:
-    """The solver for ``spec``'s residuals."""
+def fused_lm(spec: ModelSpec, rtol: float, atol: float, step_cap: Any = None) -> FusedLevenbergMarquardt:
+    """The solver for ``spec``'s residuals (``step_cap``: :attr:`FusedLevenbergMarquardt.step_cap`)."""
     upper = () if spec.fresnel == "none" else (1, spec.size - 1) if spec.conductor else (1,)
-    return FusedLevenbergMarquardt(rtol=rtol, atol=atol, normal=_Normal(spec), upper_limits=upper)
+    return FusedLevenbergMarquardt(
+        rtol=rtol, atol=atol, normal=_Normal(spec), upper_limits=upper, step_cap=step_cap
+    )
 
 
 class _Normal(eqx.Module):

@@ -134,3 +134,21 @@ def test_batch_input_errors(batch):
         fit_batch(tables, solver="scipy-lm")
     with pytest.raises(BRDFFitError, match="no tables"):
         fit_batch([])
+
+
+def test_tables_that_reach_the_first_pass_cap_get_the_one_pass_answer(batch, monkeypatch):
+    """The first pass caps each solve at FIRST_PASS_STEPS steps and solves the tables that reach it
+    again with max_steps: with a cap of 2, most of these tables reach it, and every answer must be
+    the one a single pass with max_steps gives (the same program and chunk: the same bits)."""
+    from brdf_fit import batch as batch_module
+
+    _, _, tables, _ = batch
+    monkeypatch.setattr(batch_module, "FIRST_PASS_STEPS", 512)
+    one_pass = fit_batch(tables, n_starts=3)
+    monkeypatch.setattr(batch_module, "FIRST_PASS_STEPS", 2)
+    two_pass = fit_batch(tables, n_starts=3)
+    assert np.sum(one_pass.steps > 2 * 3) >= 2  # more than 2 steps in some solve: capped at first
+    assert two_pass.status == one_pass.status
+    np.testing.assert_array_equal(two_pass.theta, one_pass.theta)
+    np.testing.assert_array_equal(two_pass.steps, one_pass.steps)
+    np.testing.assert_array_equal(two_pass.stderr_vector, one_pass.stderr_vector)
