@@ -167,7 +167,7 @@ def write_envmap_outputs(
     previews: bool = True,
     force: bool = False,
 ) -> dict[str, Any]:
-    """Write the maps of :func:`.prefilter.prefilter_for_params` (and irradiance) into ``out_dir``.
+    """Write the maps of :func:`.chain.prefilter_for_params` (and irradiance) into ``out_dir``.
 
     Returns the manifest written to ``envmap.json``. ``fmt``: ``"exr"``, ``"hdr"`` or ``"auto"``
     (EXR where the OpenEXR package is installed). ``specular_albedo`` (from

@@ -290,21 +290,3 @@ def prefilter_level(env: Environment, size: int, m: float, params=None, **kwargs
     r = cube_texel_directions(size, env.dtype).reshape(-1, 3)
     out = prefilter_directions(env, r, m, params, **kwargs)
     return np.asarray(out).reshape(6, size, size, env.n_channels)
-
-
-_MOVED_TO_CHAIN = (
-    "PrefilteredMap",
-    "default_m_min",
-    "level_of_roughness",
-    "prefilter_for_params",
-    "roughness_ladder",
-)
-
-
-def __getattr__(name: str):
-    """The chain API lived here at first and moved to :mod:`.chain`; old imports keep working."""
-    if name in _MOVED_TO_CHAIN:
-        from . import chain
-
-        return getattr(chain, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -152,9 +152,9 @@ def _diffuse_weight_cached(m: float, n: float, fresnel: str, size: int, k: float
 
 def env_ladder(size: int) -> tuple[int, float, float]:
     """``(levels, m_min, m_max)`` of the pre-filtered mip chain for faces of ``size`` texels: the
-    full chain down to 1 x 1 and :func:`brdf_fit.envmap.prefilter.default_m_min`, as
+    full chain down to 1 x 1 and :func:`brdf_fit.envmap.chain.default_m_min`, as
     :func:`brdf_fit.envmap.prefilter_for_params` makes it by default."""
-    from ..envmap.prefilter import default_m_min
+    from ..envmap.chain import default_m_min
 
     return int(math.log2(size)) + 1, float(default_m_min(size)), ENV_M_MAX
 
