@@ -268,6 +268,8 @@ def stack_tables(
             y = y[..., None]
         if y.ndim != 3:
             raise BRDFFitError(f"fit_batch: stacked values must have shape (B, N, C), got {y.shape}")
+        if y.shape[0] == 0:
+            raise BRDFFitError(f"fit_batch: no tables given (stacked values of shape {y.shape})")
         if wi is None or wo is None:
             raise BRDFFitError("fit_batch: stacked values need the shared directions wi= and wo= (N, 3)")
         c = y.shape[2]

@@ -134,6 +134,8 @@ def test_batch_input_errors(batch):
         fit_batch(tables, solver="scipy-lm")
     with pytest.raises(BRDFFitError, match="no tables"):
         fit_batch([])
+    with pytest.raises(BRDFFitError, match=r"no tables given \(stacked values of shape \(0, 1439, 1\)\)"):
+        fit_batch(np.ones((0, len(wi), 1)), wi, wo)
 
 
 def test_tables_that_reach_the_first_pass_cap_get_the_one_pass_answer(batch, monkeypatch):

@@ -134,7 +134,7 @@ def test_environment_scene_without_maps(tmp_path, params_json, capsys):
 
 def test_environment_maps_are_written_for_the_shader(tmp_path, params_json):
     """The maps step calls brdf_fit.envmap: the ladder it writes is the one the shader's lod assumes."""
-    from brdf_fit.envmap.prefilter import level_of_roughness
+    from brdf_fit.envmap.chain import level_of_roughness
 
     scene = tmp_path / "tiny_env.toml"
     scene.write_text("[lights]\npoint = 0\n[environment]\nenabled = true\nsize = 8\n")

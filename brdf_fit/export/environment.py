@@ -161,7 +161,7 @@ def env_ladder(size: int) -> tuple[int, float, float]:
 
 def lod_for_m(m: float, size: int) -> float:
     """Fractional mip level for roughness ``m`` on the ladder of ``size``-texel faces (envmap's formula)."""
-    from ..envmap.prefilter import level_of_roughness
+    from ..envmap.chain import level_of_roughness
 
     levels, m_min, m_max = env_ladder(size)
     return float(level_of_roughness(m, levels, m_min, m_max))
@@ -266,10 +266,11 @@ def write_environment_maps(plan, out_dir: Path, *, force: bool = False, previews
     ``u_specular_env`` to ``specular_mip{l}`` and ``u_irradiance_sh9`` to ``sh9.json``'s
     ``"irradiance"``. Returns the files written.
     """
+    from ..envmap.chain import prefilter_for_params
     from ..envmap.io import load_environment
     from ..envmap.irradiance import irradiance_sh9, sh9_error, sh9_project
     from ..envmap.output import sh9_document, write_envmap_outputs
-    from ..envmap.prefilter import Environment, prefilter_for_params
+    from ..envmap.prefilter import Environment
     from ..envmap.sky import sky_cube
 
     scene = plan.scene
