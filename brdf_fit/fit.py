@@ -182,19 +182,23 @@ def fit(
         grid=auto,
         subsample=subsample,
     )
-    arrays = (
-        jnp.asarray(wi, dtype),
-        jnp.asarray(wo, dtype),
-        jnp.asarray(y[None], dtype),
-        jnp.asarray(w[None], dtype),
-        jnp.asarray(free_user),
-        jnp.asarray(fixed_vals, dtype),
-        jnp.asarray(mg),
-        jnp.asarray(ng),
-        jnp.asarray(theta_init[None], dtype),
-        jnp.asarray(rows[None]),
-        jnp.asarray(covariance == "robust"),
-        jnp.asarray(int(max_steps), jnp.int32),
+    # NumPy arrays handed over with device_put: jnp.asarray of a NumPy array compiles a small
+    # program per shape and dtype (10-20 ms each in a fresh process, a good part of the CLI's run)
+    arrays = jax.device_put(
+        (
+            np.asarray(wi, dtype),
+            np.asarray(wo, dtype),
+            np.asarray(y[None], dtype),
+            np.asarray(w[None], dtype),
+            np.asarray(free_user, bool),
+            np.asarray(fixed_vals, dtype),
+            np.asarray(mg, dtype),
+            np.asarray(ng, dtype),
+            np.asarray(theta_init[None], dtype),
+            np.asarray(rows[None]),
+            np.asarray(covariance == "robust"),
+            np.asarray(int(max_steps), np.int32),
+        )
     )
     if solver in engine.ENGINE_SOLVERS:
         out = engine.run_batch(cfg, *arrays)

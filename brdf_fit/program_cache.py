@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 
 __all__ = ["call", "enable", "enabled"]
 
@@ -68,7 +69,7 @@ def call(name: str, static: str, fn: Callable[..., Any], *args: Any) -> Any:
     leaves, treedef = jax.tree_util.tree_flatten(args)
     if _DIR is None:
         return fn(*args)
-    leaves = [jax.numpy.asarray(x) for x in leaves]
+    leaves = [x if isinstance(x, jax.Array) else jax.device_put(np.asarray(x)) for x in leaves]
     key = _key(name, static + str(treedef), leaves)
     runner = _LOADED.get(key)
     if runner is not None:

@@ -18,6 +18,7 @@
 (d) Per-texel fits: ``--texels`` tables of 64 random pairs in one ``fit_batch``, against a loop of
     SciPy fits from the engine's grid starts (a subset, extrapolated), with the time per sample and
     LM step next to ``evaluate``'s time per sample.
+(e) ``brdf-fit fit`` on a shipped Cornell RGB file with warm caches against ``python -c "import jax"``.
 
 Medians of several runs. Prints a table and writes JSON (``--json``, default ``bench_fit.json`` in
 the current folder; ``bench_*.json`` is git-ignored). Run: ``python scripts/bench_fit.py``.
@@ -386,6 +387,40 @@ def bench_texels(n_texels: int, n_samples: int, loop_subset: int, repeats: int) 
     }
 
 
+# ---------------------------------------------------------------- (e) the command line's start-up
+def bench_cli(repeats: int) -> dict:
+    """``brdf-fit fit`` on a shipped Cornell RGB file with warm caches (the JAX compilation cache
+    and the traced-program cache, both filled by a first run), against ``python -c "import jax"``:
+    runs interleaved, medians."""
+    import subprocess
+    import tempfile
+
+    from data_loaders.paths import measured_data_dir
+
+    try:
+        path = measured_data_dir() / "cornell-pcg" / "garnet_red_RGB.astm"
+    except Exception as exc:  # the shared data are not beside the checkout
+        return {"skipped": f"no measured data: {exc}"}
+    if not path.is_file():
+        return {"skipped": f"{path} is missing"}
+    with tempfile.TemporaryDirectory() as tmp:
+        fit_cmd = [sys.executable, "-m", "brdf_fit", "fit", str(path), "--out", tmp, "--force", "--quiet"]
+
+        def run(cmd):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            return time.perf_counter() - t0
+
+        run(fit_cmd)  # fills the caches
+        jax_t, fit_t = [], []
+        for _ in range(repeats):
+            jax_t.append(run([sys.executable, "-c", "import jax"]))
+            fit_t.append(run(fit_cmd))
+    j, f = statistics.median(jax_t), statistics.median(fit_t)
+    return {"file": path.name, "import_jax_s": j, "cli_fit_s": f, "above_import_jax_s": f - j,
+            "import_jax_runs_s": jax_t, "cli_fit_runs_s": fit_t}  # fmt: skip
+
+
 # ---------------------------------------------------------------- (c) the C++ peer, side by side
 def find_ceres(given: str | None) -> Path | None:
     """The peer's binary: ``--ceres``, ``$BRDF_FIT_CERES``, or ``build/ceres/ct_ceres`` beside the
@@ -480,6 +515,7 @@ def main(argv: list[str] | None = None) -> int:
         b = bench_batch(args.tables, min(args.loop_subset, args.tables), max(1, args.repeats // 2))
     c = bench_ceres(find_ceres(args.ceres), args.repeats)
     d = bench_texels(args.texels, 64, min(args.loop_subset, args.texels), max(1, args.repeats // 2))
+    e = bench_cli(args.repeats)
     print("\n".join(report(a, b, args.repeats)))
     if "ratios" in c:
         print(
@@ -510,6 +546,14 @@ def main(argv: list[str] | None = None) -> int:
         f"and LM step, against {d['evaluate_ns_per_sample']:.1f} ns per sample for evaluate"
     )
 
+    if "skipped" in e:
+        print(f"\n(e) brdf-fit fit start-up: skipped, {e['skipped']}")
+    else:
+        print(
+            f"\n(e) brdf-fit fit {e['file']}, warm caches: {e['cli_fit_s']:.2f} s, python -c 'import jax' "
+            f"{e['import_jax_s']:.2f} s: {e['above_import_jax_s']:.2f} s above it (goal <= 1.0 s)"
+        )
+
     doc = {
         "python": sys.version.split()[0],
         "platform": platform.platform(),
@@ -519,6 +563,7 @@ def main(argv: list[str] | None = None) -> int:
         "batch": b,
         "ceres": c,
         "texels": d,
+        "cli": e,
     }
     args.json.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"\nwrote {args.json}")
