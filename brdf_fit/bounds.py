@@ -64,21 +64,9 @@ def bound_intervals(
     idx = np.flatnonzero(bound)
     if idx.size == 0:
         return {}
-    # row k: the free parameters and parameter k (one fixed shape, so one compiled program)
-    released = np.asarray(free, bool)[None, :] | np.eye(theta.size, dtype=bool)
-    sd_all = np.asarray(
-        _released_stderr_jit(
-            spec,
-            covariance,
-            jnp.asarray(wi, dtype),
-            jnp.asarray(wo, dtype),
-            jnp.asarray(y, dtype),
-            jnp.asarray(w, dtype),
-            jnp.asarray(theta, dtype),
-            jnp.asarray(released),
-        ),
-        float,
-    )
+    sd_all = _released_sd(
+        spec, wi, wo, y[None], w[None], theta[None], np.asarray(free, bool)[None], covariance, dtype
+    )[0]
     z = statistics.NormalDist().inv_cdf(level)
     kind = "HC3 sandwich" if covariance == "robust" else "s^2 (J^T J)^-1"
     out = {}
@@ -123,25 +111,33 @@ def bound_upper_limits(
     tables = np.flatnonzero(np.any(bound, axis=1))
     if tables.size == 0:
         return out
-    eye = np.eye(theta.shape[1], dtype=bool)
-    released = np.asarray(free, bool)[tables][:, None, :] | eye[None]
-    sd = np.asarray(
-        _released_stderr_batch(
-            spec,
-            covariance,
-            jnp.asarray(wi, dtype),
-            jnp.asarray(wo, dtype),
-            jnp.asarray(y[tables], dtype),
-            jnp.asarray(w[tables], dtype),
-            jnp.asarray(theta[tables], dtype),
-            jnp.asarray(released),
-        ),
-        float,
+    sd = _released_sd(
+        spec, wi, wo, y[tables], w[tables], theta[tables], np.asarray(free, bool)[tables], covariance, dtype
     )
     z = statistics.NormalDist().inv_cdf(level)
     upper = np.where(np.isfinite(sd), theta[tables] + z * sd, np.nan)
     out[tables] = np.where(bound[tables], upper, np.nan)
     return out
+
+
+def _released_sd(spec: ModelSpec, wi, wo, y, w, theta, free, covariance: str, dtype: Any) -> np.ndarray:
+    """``sd (B, P)``: entry (b, k) is parameter k's standard error in table b with parameter k
+    released, the free ones re-estimated (one vmapped program for fit() and fit_batch)."""
+    # row k: the free parameters and parameter k (one fixed shape, so one compiled program)
+    released = free[:, None, :] | np.eye(theta.shape[1], dtype=bool)[None]
+    return np.asarray(
+        _released_stderr_batch(
+            spec,
+            covariance,
+            jnp.asarray(wi, dtype),
+            jnp.asarray(wo, dtype),
+            jnp.asarray(y, dtype),
+            jnp.asarray(w, dtype),
+            jnp.asarray(theta, dtype),
+            jnp.asarray(released),
+        ),
+        float,
+    )
 
 
 def _released_stderr(spec: ModelSpec, kind: str, wi, wo, y, w, theta, released):
@@ -157,9 +153,6 @@ def _released_stderr(spec: ModelSpec, kind: str, wi, wo, y, w, theta, released):
     r, jac = residuals_and_jacobian_theta(spec, theta, data)
     stderr = jax.vmap(lambda free: gauss_newton_stats(jac, r, free, kind)["stderr"])(released)
     return jnp.diagonal(stderr)
-
-
-_released_stderr_jit = jax.jit(_released_stderr, static_argnums=(0, 1))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
