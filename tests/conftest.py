@@ -69,6 +69,18 @@ class _XdistCache:
         node.workerinput[_CACHE_KEY] = self.folder
 
 
+@pytest.fixture
+def program_cache_off(monkeypatch):
+    """The CLI run in-process turns the traced-program cache on for the rest of the process:
+    off for the test, and off again after it, so that later tests of the worker run the plain
+    compiled programs."""
+    from brdf_fit import program_cache
+
+    monkeypatch.setenv("BRDF_FIT_CACHE_DIR", "off")
+    yield
+    program_cache.enable(None)
+
+
 @pytest.fixture(scope="session")
 def measured() -> Path:
     """Path of the shared measured-data folder (holding ``cornell-pcg/`` and others)."""

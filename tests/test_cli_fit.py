@@ -17,13 +17,7 @@ from brdf_fit.errors import BRDFFitError
 from brdf_fit.params_io import load_params
 from data_loaders import synthetic
 
-
-@pytest.fixture(autouse=True)
-def no_user_cache(monkeypatch):
-    # the CLI would turn on the persistent caches in ~/.cache: not from the test suite
-    monkeypatch.setenv("BRDF_FIT_CACHE_DIR", "off")
-    yield
-    program_cache.enable(None)
+pytestmark = pytest.mark.usefixtures("program_cache_off")
 
 
 @pytest.fixture(scope="module")

@@ -13,25 +13,18 @@ import numpy as np
 import pytest
 
 import brdf_fit as bf
-from brdf_fit import program_cache
 from brdf_fit.cli import main
 from brdf_fit.errors import BRDFFitError
 from brdf_fit.transforms import params_to_vector
 from data_loaders import synthetic
+
+pytestmark = pytest.mark.usefixtures("program_cache_off")
 
 GOLD = bf.CookTorrance(m=0.15, kd=0.02, ks=0.9, n=0.375, k=2.39, fresnel="conductor")
 ALUMINIUM = bf.CookTorrance(
     m=0.08, kd=[0.01, 0.012, 0.015], ks=[0.95, 0.9, 0.85], n=0.88, k=6.27, fresnel="conductor"
 )
 SEEDS = range(8)
-
-
-@pytest.fixture(autouse=True)
-def no_user_cache(monkeypatch):
-    # the CLI would turn on the persistent caches in ~/.cache: not from the test suite
-    monkeypatch.setenv("BRDF_FIT_CACHE_DIR", "off")
-    yield
-    program_cache.enable(None)
 
 
 @pytest.fixture(scope="module")

@@ -16,13 +16,14 @@ import numpy as np
 import pytest
 
 import brdf_fit as bf
-from brdf_fit import program_cache
 from brdf_fit.cli import main
 from brdf_fit.errors import BRDFFitError
 from brdf_fit.init import CONDUCTOR_K_VALUES, CONDUCTOR_N_VALUES
 from brdf_fit.uncertainty import Priors, SamplingSpace, Uniform
 from brdf_fit.uncertainty.priors import CONDUCTOR_PRIORS, DEFAULT_PRIORS
 from data_loaders import synthetic
+
+pytestmark = pytest.mark.usefixtures("program_cache_off")
 
 GOLD = bf.CookTorrance(m=0.15, kd=[0.02], ks=[0.9], n=0.375, k=2.39, fresnel="conductor")
 #: n and k of the metals at R, G, B (../shared/data/ior.md, after Tungsten's ComplexIorData.hpp)
@@ -31,14 +32,6 @@ METALS_N += (4.3697, 2.9167, 1.6547, 2.3673, 1.6634, 1.4671, 4.3707, 3.3003, 2.9
 METALS_K = (4.8283, 3.1222, 2.1470, 9.2239, 6.2695, 4.8370, 3.9832, 2.3857, 1.6032, 3.9129, 2.4528, 2.1422)
 METALS_K += (5.2064, 4.2314, 3.7549, 4.4988, 3.0502, 2.3454, 3.5007, 2.6049, 2.2732)
 WALKERS = 24
-
-
-@pytest.fixture(autouse=True)
-def no_user_cache(monkeypatch):
-    # the CLI would turn on the persistent caches in ~/.cache: not from the test suite
-    monkeypatch.setenv("BRDF_FIT_CACHE_DIR", "off")
-    yield
-    program_cache.enable(None)
 
 
 @pytest.fixture(scope="module")
