@@ -9,13 +9,14 @@ mechanism of ``--fix``.
 from __future__ import annotations
 
 import pytest
-from test_cli_fit import no_user_cache  # noqa: F401  (autouse: no persistent caches in ~/.cache)
 
 from brdf_fit.cli import main
 from brdf_fit.cli._args import DIELECTRIC_IOR, parse_ior
 from brdf_fit.cli.fit import physical_fixed
 from brdf_fit.errors import BRDFFitError
 from brdf_fit.params_io import load_params
+
+pytestmark = pytest.mark.usefixtures("program_cache_off")
 
 
 @pytest.fixture(scope="module")
