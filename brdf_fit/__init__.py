@@ -37,6 +37,7 @@ from .microfacet import beckmann_ndf as beckmann_ndf
 from .microfacet import geometry_cook_torrance as geometry_cook_torrance
 from .models import CookTorrance as CookTorrance
 from .models import evaluate as evaluate
+from .options import FitOptions as FitOptions
 from .output_buffer import evaluate_into as evaluate_into
 from .params_io import load_params as load_params
 from .params_io import save_params as save_params

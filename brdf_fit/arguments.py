@@ -12,33 +12,21 @@ from typing import Any
 import jax
 import numpy as np
 
-from ._optional import require
-from .diagnostics import COVARIANCES
 from .errors import BRDFFitError
-from .losses import LOSSES, loss_residuals
-from .models import FRESNEL_FORMS, CookTorrance
+from .losses import loss_residuals
+from .models import CookTorrance
 from .residuals import ModelSpec
-from .solvers import SOLVERS
 from .transforms import n_lower, parameter_names, vector_size
 
 __all__ = [
-    "MODELS",
     "check_n_grid",
-    "check_options",
     "count_nonpositive",
-    "default_tolerances",
     "held_parameters",
     "nonpositive_summary",
     "parse_fixed",
     "prepare_table",
     "stack_tables",
 ]
-
-MODELS = ("cook-torrance", "lambert")
-
-
-def default_tolerances(dtype: np.dtype) -> tuple[float, float]:
-    return (1e-8, 1e-10) if dtype == np.float64 else (1e-5, 1e-7)
 
 
 def prepare_table(
@@ -196,23 +184,6 @@ def held_parameters(
     return held_user, values
 
 
-def check_options(model: str, loss: str, solver: str, fresnel: str, covariance: str) -> None:
-    for what, value, allowed in (
-        ("model", model, MODELS),
-        ("covariance", covariance, COVARIANCES),
-        ("loss", loss, LOSSES),
-        ("solver", solver, SOLVERS),
-        ("fresnel", fresnel, FRESNEL_FORMS),
-    ):
-        if value not in allowed:
-            raise BRDFFitError(f"fit: unknown {what} {value!r}; expected one of {', '.join(allowed)}")
-    # The comparison solvers' packages, before any work is done.
-    if solver == "jaxopt-lm":
-        require("jaxopt", f"solver {solver!r}")
-    elif solver.startswith("scipy-"):
-        require("scipy", f"solver {solver!r}")
-
-
 def check_n_grid(n_grid: Any, fresnel: str, dtype: Any, where: str) -> np.ndarray:
     """The Fresnel axis of the init grid, checked: values of n > 1 (shape (Nn,)), or for a conductor
     (n, k) pairs with n > 0 and k > 0 (shape (Nn, 2); :mod:`brdf_fit.init`)."""
@@ -233,12 +204,11 @@ def check_n_grid(n_grid: Any, fresnel: str, dtype: Any, where: str) -> np.ndarra
     return ng
 
 
-def check_starts_and_values(n_starts: Any, grid_points: int, n_values: int, n_free: int) -> int:
-    """The number of starts, checked: a positive integer, at most the init grid's points (each start
-    is a distinct grid point; more would repeat them and only cost memory); and more measured values
-    than free parameters (else nothing is estimated: the residual variance has no degrees of freedom)."""
-    if isinstance(n_starts, bool) or not isinstance(n_starts, int | np.integer) or n_starts < 1:
-        raise BRDFFitError(f"fit: n_starts = {n_starts!r} must be a positive integer")
+def check_starts_and_values(n_starts: int, grid_points: int, n_values: int, n_free: int) -> int:
+    """The number of starts (a positive integer, :class:`~brdf_fit.options.FitOptions`), checked:
+    at most the init grid's points (each start is a distinct grid point; more would repeat them and
+    only cost memory); and more measured values than free parameters (else nothing is estimated:
+    the residual variance has no degrees of freedom)."""
     if n_starts > grid_points:
         raise BRDFFitError(
             f"fit: n_starts = {n_starts} exceeds the {grid_points} points of the init grid "

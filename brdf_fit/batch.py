@@ -26,7 +26,7 @@ solvers: those that run inside jit (:data:`brdf_fit.engine.ENGINE_SOLVERS`).
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import jax
@@ -34,20 +34,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import engine
-from .arguments import (
-    check_n_grid,
-    check_starts_and_values,
-    default_tolerances,
-    held_parameters,
-    stack_tables,
-)
+from .arguments import check_starts_and_values, held_parameters, stack_tables
 from .bounds import bound_upper_limits
-from .diagnostics import COVARIANCES, ILL_CONDITIONED, GaussNewtonStats, identifiability_warnings
+from .diagnostics import ILL_CONDITIONED, GaussNewtonStats, identifiability_warnings
 from .errors import BRDFFitError
 from .fit_result import BatchFitResult, fit_status, unseen_lobe
-from .init import DEFAULT_M_GRID, default_n_grid
-from .losses import LOSSES
-from .models import FRESNEL_FORMS
+from .options import FitOptions
 from .progress import progress_bar
 from .residuals import ModelSpec
 from .transforms import parameter_names
@@ -70,22 +62,12 @@ def fit_batch(
     wo: Any = None,
     *,
     channels: Sequence[str] | None = None,
-    loss: str = "log",
-    solver: str = "lm",
-    fresnel: str = "exact",
-    coated: bool = False,
-    fixed: Mapping[str, Any] | None = None,
+    options: FitOptions | None = None,
     weights: Any = None,
-    n_starts: int = 1,
-    m_grid: Any = None,
-    n_grid: Any = None,
-    max_steps: int = 512,
-    rtol: float | None = None,
-    atol: float | None = None,
-    covariance: str = "robust",
     devices: Sequence[Any] | None = None,
     chunk_size: int | None = None,
     progress: bool = False,
+    **fields: Any,
 ) -> BatchFitResult:
     """Fit B tables of one geometry in one compiled, vmap-ed and device-sharded solve.
 
@@ -95,6 +77,13 @@ def fit_batch(
         Tables with identical ``wi, wo`` (checked), or stacked values with ``wi, wo`` given.
     wi, wo : array (N, 3), optional
         The shared directions when ``tables`` is an array.
+    options : FitOptions, optional
+        How each table is fitted, as for :func:`brdf_fit.fit` (``n_starts`` defaults to 1 here;
+        the solvers are those that run inside jit, :data:`brdf_fit.engine.ENGINE_SOLVERS`).
+    **fields
+        Fields of :class:`~brdf_fit.FitOptions` that replace those of ``options``.
+    weights : array broadcastable to (B, N, C), optional
+        Non-negative weights of the squared residuals (default: the tables', else 1).
     devices : sequence of jax devices, optional
         Devices to shard the batch over (default: all of ``jax.devices()``). The batch is padded
         to a multiple of their number.
@@ -102,36 +91,34 @@ def fit_batch(
         Tables per compiled call (default :data:`DEFAULT_CHUNK_PER_DEVICE` per device, fewer for
         tables of more than :data:`CHUNK_VALUES` / 256 values): one compilation serves all
         chunks; ``progress`` shows a bar over them.
-    Other parameters
-        As in :func:`brdf_fit.fit` (``n_starts`` defaults to 1 here).
 
     Returns
     -------
     BatchFitResult
     """
     t_start = time.perf_counter()
-    for what, value, allowed in (
-        ("loss", loss, LOSSES),
-        ("solver", solver, engine.ENGINE_SOLVERS),
-        ("fresnel", fresnel, FRESNEL_FORMS),
-        ("covariance", covariance, COVARIANCES),
-    ):
-        if value not in allowed:
-            raise BRDFFitError(f"fit_batch: unknown {what} {value!r}; expected one of {', '.join(allowed)}")
+    opts = FitOptions.resolve(options, "fit_batch", **fields)
+    if opts.solver not in engine.ENGINE_SOLVERS:
+        raise BRDFFitError(
+            f"fit_batch: solver {opts.solver!r} does not run inside jit; expected one of "
+            f"{', '.join(engine.ENGINE_SOLVERS)} (fit the tables one by one with fit() for the others)"
+        )
+    if opts.model != "cook-torrance":
+        raise BRDFFitError(f"fit_batch: model {opts.model!r}; fit_batch fits 'cook-torrance' only")
+    loss, solver, fresnel = opts.loss, opts.solver, opts.fresnel
+    covariance, max_steps = opts.covariance, opts.max_steps
     wi, wo, y, w, chans = stack_tables(tables, wi, wo, weights, channels)
     b, _, c = y.shape
     names = parameter_names(c, chans, fresnel)
     dtype = np.dtype(jnp.result_type(float))
-    d_rtol, d_atol = default_tolerances(dtype)
-    rtol = d_rtol if rtol is None else float(rtol)
-    atol = d_atol if atol is None else float(atol)
-    held_user, fixed_vals = held_parameters(fixed, chans, "cook-torrance", fresnel)
-    spec = ModelSpec(n_channels=c, fresnel=fresnel, coated=bool(coated), loss=loss)
-    mg = np.asarray(DEFAULT_M_GRID if m_grid is None else m_grid, dtype).ravel()
-    ng = np.asarray(default_n_grid(fresnel) if n_grid is None else n_grid, dtype)
-    ng = check_n_grid(ng, fresnel, dtype, "fit_batch") if fresnel == "conductor" else ng.ravel()
+    rtol, atol = opts.tolerances(dtype)
+    held_user, fixed_vals = held_parameters(opts.fixed_mapping(), chans, "cook-torrance", fresnel)
+    spec = ModelSpec(n_channels=c, fresnel=fresnel, coated=opts.coated, loss=loss)
+    mg, ng = opts.grids(dtype)
     n_values = int(np.min(np.sum(w > 0, axis=(1, 2))))  # the table with the fewest values
-    k_starts = check_starts_and_values(n_starts, mg.size * len(ng), n_values, int((~held_user).sum()))
+    k_starts = check_starts_and_values(
+        opts.starts("fit_batch"), mg.size * len(ng), n_values, int((~held_user).sum())
+    )
 
     devices = list(jax.devices() if devices is None else devices)
     n_dev = len(devices)

@@ -27,11 +27,7 @@ import numpy as np
 
 from . import engine
 from .arguments import (
-    MODELS,
-    check_n_grid,
-    check_options,
     check_starts_and_values,
-    default_tolerances,
     held_parameters,
     init_vector,
     nonpositive_summary,
@@ -42,35 +38,25 @@ from .bounds import bound_intervals
 from .diagnostics import ILL_CONDITIONED, GaussNewtonStats, identifiability_warnings, resolution_check
 from .errors import BRDFFitError
 from .fit_result import FitResult, fit_status, unseen_lobe
-from .init import DEFAULT_M_GRID, default_n_grid
 from .models import CookTorrance
+from .options import MODELS, FitOptions
 from .progress import progress_bar
 from .residuals import ModelSpec
 from .solvers import solve
 from .transforms import parameter_names, to_constrained, to_unconstrained, vector_size, vector_to_params
 
-__all__ = ["MODELS", "FitResult", "fit", "prepare_table"]
+__all__ = ["MODELS", "FitOptions", "FitResult", "fit", "prepare_table"]
 
 
 def fit(
     table: Any,
-    model: str = "cook-torrance",
+    model: str | None = None,
     *,
-    loss: str = "log",
-    solver: str = "lm",
-    fresnel: str = "exact",
-    coated: bool = False,
+    options: FitOptions | None = None,
     init: Any = "auto",
-    fixed: Mapping[str, Any] | None = None,
     weights: Any = None,
-    n_starts: int = 3,
-    m_grid: Any = None,
-    n_grid: Any = None,
-    max_steps: int = 512,
-    rtol: float | None = None,
-    atol: float | None = None,
-    covariance: str = "robust",
     progress: bool = False,
+    **fields: Any,
 ) -> FitResult:
     """Fit the Cook-Torrance model to a BRDF table by nonlinear least squares.
 
@@ -79,40 +65,28 @@ def fit(
     table : data_loaders.BRDFTable or similar
         Anything with ``wi, wo`` (N, 3), ``values`` (N, C) in 1/sr, ``channels`` and optionally
         ``weights``.
-    model : {"cook-torrance", "lambert"}
-        ``"lambert"`` fits ``kd / pi`` alone (Ks held at 0): the baseline fits are compared with.
-    loss : {"l2", "cosine_l2", "log", "relative", "cauchy"}
-        The residuals of :mod:`brdf_fit.losses`; ``"log"`` (Löw et al. 2012) by default.
-    solver : {"lm", "optx-lm", "gauss-newton", "dogleg", "bfgs", "jaxopt-lm", "scipy-lm", "scipy-trf"}
-        ``"lm"``: Levenberg-Marquardt on fused normal equations, an optimistix solver
-        (:mod:`brdf_fit.lm`); ``"optx-lm"`` optimistix's stock one; others in :mod:`brdf_fit.solvers`.
-    fresnel, coated
-        The model variant (:class:`~brdf_fit.CookTorrance`). ``fresnel="conductor"`` fits a metal's
-        complex index ``n + i k`` (n > 0, k >= 0, shared by the channels; ``theta`` and
-        ``parameter_names`` gain ``k`` last, :mod:`brdf_fit.transforms`).
+    model : {"cook-torrance", "lambert"}, optional
+        The model of :class:`~brdf_fit.FitOptions` (``"lambert"`` fits ``kd / pi`` alone, the
+        baseline); given here, it replaces that of ``options``.
+    options : FitOptions, optional
+        How the fit is done: the model variant (``fresnel``, ``coated``), ``loss``, ``solver``,
+        held parameters (``fixed``), the init grid (``n_starts``, default 3 here, ``m_grid``,
+        ``n_grid``), ``max_steps``, ``rtol``, ``atol`` and ``covariance``; see
+        :class:`~brdf_fit.FitOptions` for each (default ``FitOptions()``).
+    **fields
+        Fields of :class:`~brdf_fit.FitOptions` that replace those of ``options``:
+        ``fit(table, loss="l2", fixed={"n": 1.5})``. ``fixed={"ks": 1.0}`` is a physical
+        dielectric (``brdf-fit fit --physical``, for data where n and ks trade off), and
+        ``{"n": 1.49}`` holds n at a known index (ks fitted).
     init : "auto", CookTorrance or dict
         ``"auto"``: the grid scan of :mod:`brdf_fit.init` and ``n_starts`` starts; otherwise one
         start from the given parameters (``{"m", "n", "kd", "ks"}``, and ``"k"`` for a conductor).
-    fixed : dict, optional
-        Parameters held at given values: ``{"n": 1.5}``, ``{"ks": 0}``, ``{"kd[R]": 0.1}``, and
-        for a conductor ``{"n": 0.375, "k": 2.39}`` (gold at 550 nm, ``--physical --ior Au``).
-        A physical dielectric (``brdf-fit fit --physical``), for data where n and ks trade off
-        (the ``n_ks_tradeoff`` warning): ``{"ks": 1.0}`` lets the Fresnel term alone scale the
-        specular lobe (n fitted); ``{"n": 1.49}`` (``--physical --ior 1.49``, or a material
-        name of :data:`brdf_fit.cli._args.DIELECTRIC_IOR`) holds n at a known index (ks fitted).
     weights : array (N,) or (N, C), optional
         Non-negative weights of the squared residuals (default: the table's, else 1).
-    n_starts, m_grid, n_grid
-        Number of starts and the grid of the automatic initialisation; for a conductor ``n_grid``
-        holds (n, k) pairs, shape (Nn, 2) (default :data:`brdf_fit.init.DEFAULT_CONDUCTOR_GRID`).
-    max_steps, rtol, atol
-        Solver limits; tolerances default to 1e-8 / 1e-10 in float64 (1e-5 / 1e-7 in float32).
-        Works in float64 when ``jax_enable_x64`` is on, else in float32.
-    covariance : {"robust", "gauss-newton"}
-        The sandwich estimator (default; right for noise whose spread varies over the samples) or
-        ``s^2 (J^T J)^-1``; see :mod:`brdf_fit.diagnostics`.
     progress : bool
         Show a progress bar on stderr (it appears only when the fit takes more than 2 s).
+
+    Works in float64 when ``jax_enable_x64`` is on, else in float32.
 
     Returns
     -------
@@ -121,7 +95,8 @@ def fit(
         Parameters held at the bound 0 by the active set have no standard error and a one-sided
         95 % interval ``result.bound_intervals`` (:func:`brdf_fit.bounds.bound_intervals`);
         measured values <= 0 are counted in ``result.nonpositive_values``
-        (:func:`brdf_fit.arguments.nonpositive_summary`).
+        (:func:`brdf_fit.arguments.nonpositive_summary`). ``result.options`` is the
+        :class:`~brdf_fit.FitOptions` it was made with.
 
     Examples
     --------
@@ -134,29 +109,30 @@ def fit(
     ('converged', 0.2)
     """
     t_start = time.perf_counter()
-    check_options(model, loss, solver, fresnel, covariance)
+    if model is not None:
+        fields["model"] = model
+    opts = FitOptions.resolve(options, "fit", **fields)
+    model, loss, solver, fresnel = opts.model, opts.loss, opts.solver, opts.fresnel
+    covariance, max_steps = opts.covariance, opts.max_steps
     wi, wo, y, w, channels = prepare_table(table, weights)
     n, c = y.shape
     p = vector_size(c, fresnel)
     names = parameter_names(c, channels, fresnel)
     dtype = np.dtype(jnp.result_type(float))
-    d_rtol, d_atol = default_tolerances(dtype)
-    rtol = d_rtol if rtol is None else float(rtol)
-    atol = d_atol if atol is None else float(atol)
-    held_user, fixed_vals = held_parameters(fixed, channels, model, fresnel)
+    rtol, atol = opts.tolerances(dtype)
+    held_user, fixed_vals = held_parameters(opts.fixed_mapping(), channels, model, fresnel)
     free_user = ~held_user
-    spec = ModelSpec(n_channels=c, fresnel=fresnel, coated=bool(coated), loss=loss)
+    spec = ModelSpec(n_channels=c, fresnel=fresnel, coated=opts.coated, loss=loss)
 
     auto = isinstance(init, str) and init == "auto"
     if not auto and not isinstance(init, CookTorrance | Mapping):
         raise BRDFFitError(f"fit: init must be 'auto', a CookTorrance or a dict, got {init!r}")
     # The grid keeps its shape when m or n is held (grid_scan substitutes the held value), so
     # that one compiled program serves every choice of fixed parameters.
-    mg = np.asarray(DEFAULT_M_GRID if m_grid is None else m_grid, dtype).ravel()
-    ng = check_n_grid(default_n_grid(fresnel) if n_grid is None else n_grid, fresnel, dtype, "fit")
-    if mg.size == 0 or np.any(mg <= 0) or not np.all(np.isfinite(mg)):
-        raise BRDFFitError(f"fit: m_grid must hold finite values > 0, got {mg.tolist()}")
-    k_starts = check_starts_and_values(n_starts, mg.size * len(ng), int(np.sum(w > 0)), int(free_user.sum()))
+    mg, ng = opts.grids(dtype)
+    k_starts = check_starts_and_values(
+        opts.starts("fit"), mg.size * len(ng), int(np.sum(w > 0)), int(free_user.sum())
+    )
     bar = progress_bar(progress, total=2, desc="fit", unit="stage")
 
     if auto:
@@ -212,7 +188,7 @@ def fit(
             "fit: the model is not finite at any point of the init grid; check the data and the fixed values"
         )
     result = _present(
-        out, model, loss, solver, covariance, channels, names, held_user, fresnel, coated, max_steps, n,
+        out, model, loss, solver, covariance, channels, names, held_user, fresnel, opts.coated, max_steps, n,
         dtype, spec=spec, table_arrays=(wi, wo, y, w), m_grid=mg,
     )  # fmt: skip
     if subsample:  # the starts' costs are on these rows
@@ -220,7 +196,7 @@ def fit(
     result = resolution_check(result, table)  # m_unresolved by the instrument's stated aperture
     bar.update(bar.total - bar.n)
     bar.close()
-    return replace(result, wall_time=time.perf_counter() - t_start)
+    return replace(result, options=opts, wall_time=time.perf_counter() - t_start)
 
 
 def _present(

@@ -161,6 +161,9 @@ class FitResult:
         The measured values ``y <= 0`` in the fit (``count``, ``per_channel``), kept by every loss;
         with ``cost_floor`` (the least cost they add: the model is >= 0) and ``cost_share`` (their
         part of the cost at the solution) when there are any (:func:`brdf_fit.arguments.nonpositive_summary`).
+    options : FitOptions or None
+        The :class:`~brdf_fit.FitOptions` of the fit (loss, solver, held parameters, grid, limits):
+        the same options give the same fit again (:func:`brdf_fit.posterior` refits with them).
     """
 
     params: CookTorrance | None
@@ -192,6 +195,7 @@ class FitResult:
     bound_intervals: dict[str, dict[str, Any]] = field(default_factory=dict)
     nonpositive_values: dict[str, Any] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
+    options: Any = None
 
     @property
     def ok(self) -> bool:
@@ -261,6 +265,8 @@ class FitResult:
                 "n_samples": int(self.n_samples),
             }
         )
+        if self.options is not None:
+            d["fit_options"] = self.options.as_dict()
         d.update(self.extra)
         return d
 

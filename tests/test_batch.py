@@ -130,8 +130,10 @@ def test_batch_input_errors(batch):
         fit_batch([tables[0], other])
     with pytest.raises(BRDFFitError, match="wi= and wo="):
         fit_batch(np.ones((2, 10, 1)))
-    with pytest.raises(BRDFFitError, match="unknown solver 'scipy-lm'"):
+    with pytest.raises(BRDFFitError, match="fit_batch: solver 'scipy-lm' does not run inside jit"):
         fit_batch(tables, solver="scipy-lm")
+    with pytest.raises(BRDFFitError, match="fit_batch: unknown option.*'n_start'.*FitOptions has"):
+        fit_batch(tables, n_start=2)
     with pytest.raises(BRDFFitError, match="no tables"):
         fit_batch([])
     with pytest.raises(BRDFFitError, match=r"no tables given \(stacked values of shape \(0, 1439, 1\)\)"):

@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         f"brdf-fit demo: {table.n_samples} samples on the Cornell PCG gonioreflectometer geometry, "
         f"channels R, G, B, {100 * args.noise:g}% log-normal noise (seed {args.seed})"
     )
-    result = fit(table, **fit_options(args), progress=True)
+    result = fit(table, options=fit_options(args), progress=True)
     print(result.summary(truth if args.model == "cook-torrance" else None))
     if result.params is not None and args.model == "cook-torrance":
         t = np.concatenate([[DEMO_TRUTH["m"], DEMO_TRUTH["n"]], DEMO_TRUTH["kd"], DEMO_TRUTH["ks"]])

@@ -136,9 +136,11 @@ def add_fit_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--covariance", choices=["robust", "gauss-newton"], default="robust")
 
 
-def fit_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The keyword arguments of ``brdf_fit.fit`` given by the flags of :func:`add_fit_arguments`."""
-    return dict(
+def fit_options(args: argparse.Namespace) -> Any:
+    """The :class:`~brdf_fit.FitOptions` given by the flags of :func:`add_fit_arguments`."""
+    from ..options import FitOptions
+
+    return FitOptions(
         model=args.model,
         loss=args.loss,
         solver=args.solver,
@@ -338,7 +340,7 @@ def run(args: argparse.Namespace) -> int:
             from ..aperture import with_aperture
 
             table = with_aperture(table, half_angle_deg=args.aperture, source="--aperture")
-        result = fit(table, **options, progress=not args.quiet)
+        result = fit(table, options=options, progress=not args.quiet)
         if not args.quiet:
             print(f"{path}: {result.n_samples} samples, channels {', '.join(result.channels)}")
             print(result.summary())

@@ -33,6 +33,7 @@ import numpy as np
 from .._optional import require
 from ..errors import BRDFFitError
 from ..fileio import atomic_write_bytes, atomic_write_text, check_writable
+from ..options import FitOptions
 from .data import load_report_table, table_name
 from .html import Figure, render_html
 from .sections import FIGURES, ReportParts, report_sections
@@ -90,7 +91,7 @@ def build_report(
     force: bool = False,
     quick: bool = False,
     channels: str = "auto",
-    solver: str = "lm",
+    options: FitOptions | None = None,
     sizes: Sequence[int] | None = None,
     solvers: Sequence[str] | None = None,
     stability_cases: Sequence[str] | None = None,
@@ -110,8 +111,9 @@ def build_report(
         Small versions of the analysis sections (see the module docstring).
     channels : {"auto", "asis", "rgb", "Y", "XYZ", "spectral"}
         Colour channels (:mod:`brdf_fit.channels`; "auto": linear sRGB for spectral data).
-    solver : str
-        Solver of the main fit, the Fresnel comparison and the stability cases.
+    options : FitOptions, optional
+        How the main fit and the Fresnel comparison are done (:class:`~brdf_fit.FitOptions`;
+        the comparison varies its ``fresnel``); the stability cases take its ``solver``.
     sizes, solvers, stability_cases
         Override the runtime sweep's data sizes and solvers, and the stability cases.
     progress : callable, optional
@@ -135,7 +137,8 @@ def build_report(
     figures: dict[str, Figure] = {}
 
     say("fit")
-    result = fit(table, solver=solver)
+    opts = FitOptions.resolve(options, "build_report")
+    result = fit(table, options=opts)
     if result.params is None:
         raise BRDFFitError(f"{name}: the fit gave non-finite parameters ({result.status}: {result.message})")
     say("plots of data against the fit")
@@ -143,7 +146,7 @@ def build_report(
     say("Fresnel: Schlick against exact")
     fresnel_rows, fitted_rows, theta_d_max = _fresnel(figures, table, float(result.params.n))
     say("Fresnel: effect on the fit")
-    comparisons = _fresnel_fits(figures, table, name, solver, quick)
+    comparisons = _fresnel_fits(figures, table, name, opts, quick)
     sizes = tuple(sizes) if sizes is not None else ((1_000,) if quick else (1_000, 10_000))
     solvers = tuple(solvers) if solvers is not None else (("lm", "scipy-lm") if quick else SOLVERS)
     say(f"run time: {len(solvers)} solvers x {len(sizes)} sizes")
@@ -153,7 +156,7 @@ def build_report(
     if stability_cases is None:
         stability_cases = QUICK_STABILITY if quick else tuple(stability.CATALOGUE)
     say(f"stability: {len(stability_cases)} cases")
-    stab = stability.run_catalogue(stability_cases, solver=solver)
+    stab = stability.run_catalogue(stability_cases, solver=opts.solver)
 
     meta = table.metadata or {}
     data = {
@@ -259,14 +262,14 @@ def _fresnel(figures: dict[str, Figure], table: Any, n_fit: float) -> tuple[list
     return rows, fitted, theta_d_max
 
 
-def _fresnel_fits(figures: dict[str, Figure], table: Any, name: str, solver: str, quick: bool) -> list:
+def _fresnel_fits(figures: dict[str, Figure], table: Any, name: str, opts: FitOptions, quick: bool) -> list:
     from . import fresnel_fit
     from .plots_analysis import plot_fresnel_fit_shift
 
     forms = ("exact", "schlick") if quick else fresnel_fit.FORMS
-    this = fresnel_fit.compare_fresnel_fits(table, forms=forms, name=name, solver=solver)
+    this = fresnel_fit.compare_fresnel_fits(table, forms=forms, name=name, options=opts)
     n_values = (1.5,) if quick else (1.3, 1.5, 2.0, 3.0)
-    synthetic = fresnel_fit.synthetic_fresnel_study(n_values, forms=forms, solver=solver)
+    synthetic = fresnel_fit.synthetic_fresnel_study(n_values, forms=forms, options=opts)
     comparisons = [this, *synthetic]
     _add(figures, "fresnel_fit_shift", plot_fresnel_fit_shift(comparisons), "n and fit error by Fresnel form")
     return comparisons

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..fit import fit
+from ..options import FitOptions
 from .data import load_report_table, table_name
 
 __all__ = [
@@ -108,7 +109,8 @@ def compare_fresnel_fits(
     forms: Sequence[str] = FORMS,
     truth: dict[str, float] | None = None,
     name: str | None = None,
-    **fit_kwargs: Any,
+    options: FitOptions | None = None,
+    **fields: Any,
 ) -> FresnelFitComparison:
     """Fit ``table`` once per Fresnel form and compare each fit with the exact-Fresnel one.
 
@@ -121,14 +123,17 @@ def compare_fresnel_fits(
     truth : dict, optional
         ``{"m", "n", "kd", "ks"}`` (scalars: one channel) of synthetic data, for the n shift from
         the truth.
-    fit_kwargs
-        Passed to :func:`brdf_fit.fit` for every form (``loss``, ``solver``, ``fixed``, ...).
+    options, fields
+        How each form is fitted: a :class:`~brdf_fit.FitOptions` and fields that replace its own
+        (``loss``, ``solver``, ``fixed``, ...), as for :func:`brdf_fit.fit`; ``fresnel`` is each
+        form in turn.
     """
     forms = ("exact", *(f for f in forms if f != "exact"))
     for f in forms:
         if f not in FORMS:
             raise ValueError(f"compare_fresnel_fits: unknown Fresnel form {f!r}; expected one of {FORMS}")
-    fits = {f: _fit_summary(fit(table, fresnel=f, **fit_kwargs)) for f in forms}
+    opts = FitOptions.resolve(options, "compare_fresnel_fits", **fields)
+    fits = {f: _fit_summary(fit(table, options=opts.replace(fresnel=f))) for f in forms}
     ref = fits["exact"]
     changes: dict[str, dict[str, Any]] = {}
     for f in forms[1:]:
@@ -176,7 +181,9 @@ def synthetic_fresnel_study(
     """Data generated with the exact Fresnel factor at each ``n`` (Cornell geometry, log-normal noise
     of ``noise``), fitted with each form: how far Schlick moves n from the truth.
 
-    ``geometry``: ``(wi, wo)`` in place of the Cornell gonioreflectometer's 1439 pairs.
+    ``geometry``: ``(wi, wo)`` in place of the Cornell gonioreflectometer's 1439 pairs;
+    ``fit_kwargs``: ``options`` and fields of :class:`~brdf_fit.FitOptions`, as for
+    :func:`compare_fresnel_fits`.
     """
     from data_loaders.synthetic import cornell_geometry, measure
 

@@ -47,6 +47,7 @@ from ..diagnostics import FitWarning
 from ..errors import BRDFFitError
 from ..fit_result import FitResult
 from ..models import CookTorrance
+from ..options import FitOptions
 from ..transforms import params_to_vector
 from .adjustment import sandwich_adjustment
 from .backend import check_backend, open_backend, stored_nwalkers
@@ -54,7 +55,7 @@ from .checks import posterior_checks
 from .convergence import TAU_FACTOR, chain_diagnostics
 from .laplace import compare_laplace, laplace_from_fit
 from .likelihood import LogPosterior, prepare_likelihood
-from .noise import NoiseModel, as_noise
+from .noise import FitLoss, NoiseModel, as_noise
 from .posterior_result import Posterior
 from .priors import Prior, Priors, as_priors, prior_warnings
 from .space import SamplingSpace
@@ -172,6 +173,7 @@ def posterior(
     fixed: Mapping[str, Any] | None = None,
     fresnel: str | None = None,
     coated: bool | None = None,
+    fit_options: FitOptions | None = None,
     burn_in: int | None = None,
     thin: int | None = None,
     find_mode: bool = True,
@@ -219,6 +221,12 @@ def posterior(
         ``m, n, kd.., ks.., k`` (k last, as in the fit's vector) under the defaults of
         :data:`~brdf_fit.uncertainty.priors.CONDUCTOR_PRIORS`; a ``fresnel`` other than the given
         fit's is an error.
+    fit_options : FitOptions, optional
+        How the least-squares fit is done when ``posterior`` fits (``solver``, ``n_starts``, the
+        grid, ``max_steps``, tolerances, ``covariance``, and ``fixed``, ``fresnel``, ``coated``
+        unless given above), as for :func:`brdf_fit.fit`. Its ``loss`` is the likelihood's:
+        without ``noise`` the likelihood is the fit's own residuals of that loss; a ``"loss"``
+        noise model of another loss is an error.
     burn_in, thin : int, optional
         Override the automatic choice of :mod:`~brdf_fit.uncertainty.convergence`.
     find_mode : bool
@@ -243,6 +251,20 @@ def posterior(
         an existing backend file without ``resume`` / ``force``, a fit_result for another table.
     """
     t_start = time.perf_counter()
+    if fit_options is not None:
+        if not isinstance(fit_options, FitOptions):
+            raise BRDFFitError(
+                f"posterior: fit_options must be a FitOptions, got {type(fit_options).__name__}"
+            )
+        noise = FitLoss(fit_options.loss) if noise is None else noise
+        given = as_noise(noise)
+        if given.kind == "loss" and given.loss != fit_options.loss:
+            raise BRDFFitError(
+                f"posterior: the likelihood is the fit's {given.loss!r} residuals but fit_options.loss is "
+                f"{fit_options.loss!r}; give one loss"
+            )
+        fresnel = fit_options.fresnel if fresnel is None else fresnel
+        coated = fit_options.coated if coated is None else coated
     form = model_fresnel(fit_result, fresnel)
     emcee = require("emcee", "posterior()")
     require("arviz", "posterior()")  # the diagnostics, after sampling: checked before it
@@ -267,7 +289,7 @@ def posterior(
 
     # ---- the start: a least-squares fit, given or computed
     terms = prepare_likelihood(table, noise_m)
-    fr, params, held, matched = start_from(fit_result, table, terms, fixed, fresnel, coated)
+    fr, params, held, matched = start_from(fit_result, table, terms, fixed, fresnel, coated, fit_options)
     theta_start = np.array(params_to_vector(params), dtype=float)
     p = theta_start.size
     held_mask = np.zeros(p, bool)

@@ -25,6 +25,7 @@ from ..errors import BRDFFitError
 from ..fit import fit
 from ..fit_result import FitResult
 from ..models import CookTorrance
+from ..options import FitOptions
 from .laplace import LaplaceApproximation, laplace_at_mode
 from .likelihood import LikelihoodTerms, LogPosterior
 from .priors import Prior, base_name
@@ -36,6 +37,7 @@ __all__ = [
     "ball",
     "constrained_values",
     "initial_walkers",
+    "least_squares_options",
     "model_fresnel",
     "refine_at_mode",
     "start_from",
@@ -50,14 +52,39 @@ BALL_DEFAULT = 1e-2
 _BALL_LIMITS = (1e-6, 0.1)
 
 
-def user_fit(table: Any, loss: str, fixed: Mapping[str, Any] | None, fresnel: str, coated: bool) -> FitResult:
-    """The least-squares fit ``brdf-fit fit`` gives (same loss, options and numbers): the result
+def least_squares_options(
+    fit_options: FitOptions | None,
+    loss: str,
+    fixed: Mapping[str, Any] | None,
+    fresnel: str | None,
+    coated: bool | None,
+) -> FitOptions:
+    """The options of the least-squares fit :func:`brdf_fit.posterior` runs: ``fit_options``
+    (default ``FitOptions()``) with the likelihood's ``loss`` and the posterior's own ``fixed``
+    (added to the options'), ``fresnel`` and ``coated`` where given."""
+    opts = FitOptions.resolve(fit_options, "posterior")
+    if opts.model != "cook-torrance":
+        raise BRDFFitError(
+            f"posterior: fit_options.model is {opts.model!r}; the posterior needs 'cook-torrance'"
+        )
+    changes: dict[str, Any] = {"loss": loss}
+    if fixed:
+        changes["fixed"] = {**opts.fixed_mapping(), **dict(fixed)}
+    if fresnel is not None:
+        changes["fresnel"] = fresnel
+    if coated is not None:
+        changes["coated"] = bool(coated)
+    return opts.replace(**changes)
+
+
+def user_fit(table: Any, options: FitOptions) -> FitResult:
+    """The least-squares fit ``brdf-fit fit`` gives with these options (same numbers): the result
     the posterior describes, and where its walkers start.
 
     The measurement-noise models start from it too; their mode, which is not the least-squares
     optimum, is then found by :func:`refine_at_mode`.
     """
-    fr = fit(table, loss=loss, fresnel=fresnel, coated=coated, fixed=fixed)
+    fr = fit(table, options=options)
     if fr.params is None:
         raise BRDFFitError(f"posterior: the least-squares fit failed ({fr.status}: {fr.message})")
     return fr
@@ -96,16 +123,16 @@ def start_from(
     fixed: Mapping[str, Any] | None,
     fresnel: str | None,
     coated: bool | None,
+    fit_options: FitOptions | None = None,
 ) -> tuple[Any, CookTorrance, dict[int, float], bool]:
     """``(fit_result or None, start params, held {index: value}, matched)``; ``matched``: the fit
-    minimised this likelihood's residuals (the ``loss`` model with the fit's loss)."""
+    minimised this likelihood's residuals (the ``loss`` model with the fit's loss). Without a
+    ``fit_result`` the fit is run with :func:`least_squares_options`."""
     channels = list(terms.channels)
     c = len(channels)
     noise = terms.noise
     if fit_result is None:
-        fr = user_fit(
-            table, noise.loss, fixed, fresnel or "exact", bool(coated) if coated is not None else False
-        )
+        fr = user_fit(table, least_squares_options(fit_options, noise.loss, fixed, fresnel, coated))
         return fr, fr.params, held_from_fit(fr), noise.kind == "loss"
     if isinstance(fit_result, FitResult):
         if fit_result.model != "cook-torrance":
