@@ -132,7 +132,7 @@ def test_batch_input_errors(batch):
         fit_batch(np.ones((2, 10, 1)))
     with pytest.raises(BRDFFitError, match="fit_batch: solver 'scipy-lm' does not run inside jit"):
         fit_batch(tables, solver="scipy-lm")
-    with pytest.raises(BRDFFitError, match="fit_batch: unknown option.*'n_start'.*FitOptions has"):
+    with pytest.raises(BRDFFitError, match=r"fit_batch: unknown option.*'n_start'.*FitOptions has"):
         fit_batch(tables, n_start=2)
     with pytest.raises(BRDFFitError, match="no tables"):
         fit_batch([])
