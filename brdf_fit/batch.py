@@ -141,6 +141,7 @@ def fit_batch(
         max_steps=int(max_steps),
         grid=True,
         subsample=subsample,
+        lapack=chunk // n_dev > 1,  # a program for one table at a time needs no LAPACK (as fit's)
     )
     run = engine.compiled(cfg)
     shared = [jnp.asarray(x, dtype) for x in (wi, wo)]

@@ -140,9 +140,10 @@ def _released_sd(spec: ModelSpec, wi, wo, y, w, theta, free, covariance: str, dt
     )
 
 
-def _released_stderr(spec: ModelSpec, kind: str, wi, wo, y, w, theta, released):
+def _released_stderr(spec: ModelSpec, kind: str, lapack: bool, wi, wo, y, w, theta, released):
     """``sd (P,)``: entry k is parameter k's standard error (of the covariance ``kind``) when the
-    parameters ``released[k]`` (P, P) are free, from the Jacobian ``d r / d theta`` at ``theta``."""
+    parameters ``released[k]`` (P, P) are free, from the Jacobian ``d r / d theta`` at ``theta``
+    (``lapack``: as :func:`brdf_fit.diagnostics.gauss_newton_stats`)."""
     data = ProblemData(
         geom=geometry_terms(wi, wo),
         y=y,
@@ -151,13 +152,15 @@ def _released_stderr(spec: ModelSpec, kind: str, wi, wo, y, w, theta, released):
         theta_fixed=theta,
     )
     r, jac = residuals_and_jacobian_theta(spec, theta, data)
-    stderr = jax.vmap(lambda free: gauss_newton_stats(jac, r, free, kind)["stderr"])(released)
+    stderr = jax.vmap(lambda free: gauss_newton_stats(jac, r, free, kind, lapack)["stderr"])(released)
     return jnp.diagonal(stderr)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _released_stderr_batch(spec: ModelSpec, kind: str, wi, wo, y, w, theta, released):
+    lapack = y.shape[0] > 1  # one table: no LAPACK, as the engine's program for one table
+
     def one(y1, w1, t1, r1):
-        return _released_stderr(spec, kind, wi, wo, y1, w1, t1, r1)
+        return _released_stderr(spec, kind, lapack, wi, wo, y1, w1, t1, r1)
 
     return jax.vmap(one)(y, w, theta, released)

@@ -362,7 +362,7 @@ def resolution_check(result: Any, table: Any) -> Any:
     return replace(result, warnings=tuple(warnings))
 
 
-def gauss_newton_stats(jac_theta, residuals, free, kind: Any = "robust") -> dict:
+def gauss_newton_stats(jac_theta, residuals, free, kind: Any = "robust", lapack: bool = True) -> dict:
     """Covariance from the Jacobian ``d r / d theta`` (M, P) and residuals (M,) at the solution, in
     ``jax.numpy`` (jit / vmap over tables).
 
@@ -379,10 +379,15 @@ def gauss_newton_stats(jac_theta, residuals, free, kind: Any = "robust") -> dict
     condition number is ``S_max / S_min`` -- resolved to ~1e16 in float64, where the eigenvalues of
     ``Jn^T Jn`` resolve it only to ~1e8 (the threshold :data:`ILL_CONDITIONED` sits there).
     Unidentified columns are zeroed: their singular values are 0 and sort last, so the first
-    ``n_id`` singular triplets are those of the identified block. Returns a dict of
+    ``n_id`` singular triplets are those of the identified block. ``lapack``: the QR and SVD by
+    LAPACK (the fastest for a batch of many tables), or by :mod:`brdf_fit.small_linalg` (a program
+    without LAPACK, for one table: loading LAPACK costs a new process more than the factorisation
+    of one Jacobian); both are backward stable and agree to rounding. Returns a dict of
     ``covariance``, ``correlation``, ``stderr``, ``condition_number`` and ``identified``.
     """
     import jax.numpy as jnp
+
+    from .small_linalg import thin_svd
 
     j, r = jac_theta, residuals
     p = j.shape[1]
@@ -401,7 +406,10 @@ def gauss_newton_stats(jac_theta, residuals, free, kind: Any = "robust") -> dict
     # The SVD of Jn through a Householder QR (Golub & Van Loan 2013, sec. 5.4.5): the singular
     # values and right vectors of the P x P factor R are those of Jn to working precision, and
     # the QR of a tall matrix costs a fraction of its SVD with U (about 1/4 at 100,000 x 4)
-    _, sv, vt = jnp.linalg.svd(jnp.linalg.qr(jn_rows, mode="r"))
+    if lapack:
+        _, sv, vt = jnp.linalg.svd(jnp.linalg.qr(jn_rows, mode="r"))
+    else:
+        sv, vt = thin_svd(jn_rows)
     keep = jnp.arange(p) < n_id  # the identified block's singular triplets
     s_min = jnp.min(jnp.where(keep, sv, jnp.inf))
     cond = jnp.where((n_id > 0) & (s_min > 0), sv[0] / jnp.where(s_min > 0, s_min, 1.0), jnp.inf)

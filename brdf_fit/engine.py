@@ -98,6 +98,9 @@ class EngineConfig(eqx.Module):
     #: the grid and the multistart run on the rows the caller gives, then a polish on all rows
     subsample: bool = eqx.field(static=True, default=False)
     rounds: int = eqx.field(static=True, default=MAX_ACTIVE_SET_ROUNDS)
+    #: the covariance's QR and SVD by LAPACK (batches of tables) or without it (one table: a
+    #: program that a new process runs without loading LAPACK; brdf_fit.diagnostics.gauss_newton_stats)
+    lapack: bool = eqx.field(static=True, default=True)
 
 
 def diagnose(
@@ -392,7 +395,7 @@ def answer(
         dg = diagnose(cfg.spec, _safe(theta), base)
     r = dg["r"]
     cost = 0.5 * jnp.sum(r * r)
-    stats = gauss_newton_stats(jnp.nan_to_num(dg["jac"]), jnp.nan_to_num(r), free, robust)
+    stats = gauss_newton_stats(jnp.nan_to_num(dg["jac"]), jnp.nan_to_num(r), free, robust, cfg.lapack)
     out = {k: dg[k] for k in SUMMARY_KEYS}
     out.update(stats)
     out.update(

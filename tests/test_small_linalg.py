@@ -1,0 +1,78 @@
+"""The LAPACK-free thin SVD (Householder R, then one-sided Jacobi) against NumPy's LAPACK SVD
+(float64: conftest)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from brdf_fit.small_linalg import householder_r, jacobi_svd, thin_svd
+
+_svd = jax.jit(thin_svd)
+
+
+def _matrix(m: int, p: int, cond: float, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    u, _ = np.linalg.qr(rng.normal(size=(m, p)))
+    v, _ = np.linalg.qr(rng.normal(size=(p, p)))
+    return (u * np.geomspace(1.0, 1.0 / cond, p)) @ v.T
+
+
+@pytest.mark.parametrize(
+    "m, p, cond",
+    [(1439, 4, 1e2), (1439, 8, 1e8), (20000, 4, 1e12), (10, 10, 1e3), (200, 32, 1e6), (5, 1, 1.0)],
+)
+def test_singular_values_and_vectors_match_lapack(m, p, cond):
+    a = _matrix(m, p, cond, seed=p)
+    s, vt = (np.asarray(x) for x in _svd(jnp.asarray(a)))
+    s_ref, vt_ref = np.linalg.svd(a, full_matrices=False)[1:]
+    # each singular value to its backward-stable accuracy, eps times the largest
+    np.testing.assert_allclose(s, s_ref, rtol=0, atol=50 * np.finfo(float).eps * s_ref[0])
+    assert np.all(np.diff(s) <= 0)
+    # right vectors up to sign; well separated (geometric spacing) so unique
+    dots = np.abs(np.sum(vt * vt_ref, axis=1))
+    gaps = np.minimum(np.r_[np.inf, s_ref[:-1] / s_ref[1:]], np.r_[s_ref[:-1] / s_ref[1:], np.inf])
+    assert np.all(dots[gaps > 1.5] > 1 - 1e-8)
+    np.testing.assert_allclose(vt @ vt.T, np.eye(p), atol=1e-12)
+    # A V = U S with orthonormal U: the factorisation reproduces A
+    u = (a @ vt.T) / np.where(s > 0, s, 1.0)
+    np.testing.assert_allclose(u * s @ vt, a, atol=1e-12 * s_ref[0])
+
+
+def test_zero_columns_give_zero_singular_values_sorted_last():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(50, 5))
+    a[:, [1, 3]] = 0.0
+    s, vt = (np.asarray(x) for x in _svd(jnp.asarray(a)))
+    np.testing.assert_allclose(s, np.linalg.svd(a, compute_uv=False), atol=1e-13)
+    assert s[-1] == s[-2] == 0.0
+    # the vectors of the zero singular values span exactly the zero columns
+    np.testing.assert_allclose(np.sort(np.sum(vt[-2:] ** 2, axis=0)), [0, 0, 0, 1, 1], atol=1e-14)
+
+
+@pytest.mark.parametrize("cond", [1e2, 1e10, 1e15])
+def test_householder_r_is_the_triangular_factor_of_a_backward_stable_qr(cond):
+    a = _matrix(300, 6, cond, seed=1)
+    r = np.asarray(jax.jit(householder_r)(jnp.asarray(a)))
+    assert np.all(np.tril(r, -1) == 0)
+    # R is unique up to the signs of its rows; LAPACK's QR is the reference
+    r_ref = np.linalg.qr(a, mode="r")
+    signs = np.sign(np.diag(r)) * np.sign(np.diag(r_ref))
+    np.testing.assert_allclose(signs[:, None] * r, r_ref, rtol=0, atol=1e-13 * np.linalg.norm(a, 2))
+
+
+def test_batched_under_vmap_like_one_by_one():
+    mats = np.stack([_matrix(100, 4, c, seed=k) for k, c in enumerate([1.0, 1e3, 1e9])])
+    s_b, vt_b = jax.jit(jax.vmap(thin_svd))(jnp.asarray(mats))
+    for k in range(3):
+        s, vt = _svd(jnp.asarray(mats[k]))
+        np.testing.assert_allclose(np.asarray(s_b[k]), np.asarray(s), rtol=1e-14)
+        np.testing.assert_allclose(np.abs(np.asarray(vt_b[k])), np.abs(np.asarray(vt)), atol=1e-12)
+
+
+def test_square_jacobi_of_a_diagonal_matrix_is_exact():
+    s, vt = jax.jit(jacobi_svd)(jnp.diag(jnp.array([1.0, 3.0, 2.0])))
+    np.testing.assert_array_equal(np.asarray(s), [3.0, 2.0, 1.0])
+    np.testing.assert_array_equal(np.abs(np.asarray(vt)), [[0, 1, 0], [0, 0, 1], [1, 0, 0]])
