@@ -167,7 +167,7 @@ def test_compilation_cache_folder_and_switch(tmp_path, monkeypatch):
         monkeypatch.setenv("BRDF_FIT_CACHE_DIR", str(tmp_path / "cache"))
         assert enable_compilation_cache() == str(tmp_path / "cache")
         assert jax.config.jax_compilation_cache_dir == str(tmp_path / "cache")
-        assert program_cache.enabled() and (tmp_path / "cache" / "exported").is_dir()
+        assert program_cache.enabled() and (tmp_path / "cache" / "compiled").is_dir()
         monkeypatch.setenv("BRDF_FIT_CACHE_DIR", "off")
         assert enable_compilation_cache() is None
     finally:
@@ -187,7 +187,7 @@ def test_program_cache_round_trips_a_program_through_the_disk(tmp_path):
 
     x, d = jnp.arange(3.0), {"a": jnp.asarray(2.0)}
     first = program_cache.call("twice", "v1", f, x, d)
-    assert len(list(tmp_path.glob("*.jaxexport"))) == 1
+    assert len(list(tmp_path.glob("*.xla"))) == 1
     program_cache._LOADED.clear()  # a new process: the program comes from the file, not a trace
     n_traces = len(calls)
     second = program_cache.call("twice", "v1", f, x, d)
@@ -210,9 +210,46 @@ def test_a_program_traced_from_other_sources_is_not_reused(tmp_path, monkeypatch
         monkeypatch.setattr(program_cache, "source_digest", lambda: "other sources")
         out = program_cache.call("edited", "v1", lambda v: v * 3.0, x)
         np.testing.assert_array_equal(np.asarray(out), [0.0, 3.0, 6.0])
-        assert len(list(tmp_path.glob("*.jaxexport"))) == 2
+        assert len(list(tmp_path.glob("*.xla"))) == 2
     finally:
         program_cache.enable(None)
+
+
+def test_a_program_with_custom_calls_is_run_but_not_stored(tmp_path):
+    import jax.numpy as jnp
+
+    program_cache.enable(tmp_path)
+    program_cache._LOADED.clear()
+    try:
+        x = jnp.asarray([[2.0, 0.0], [0.0, 3.0]])
+        # jnp.linalg.qr is a LAPACK call on CPU: a loaded executable with it would crash
+        r = program_cache.call("qr", "v1", lambda a: jnp.linalg.qr(a)[1], x)
+        np.testing.assert_allclose(np.abs(np.asarray(r)), [[2.0, 0.0], [0.0, 3.0]])
+        assert list(tmp_path.glob("*.xla")) == []
+    finally:
+        program_cache.enable(None)
+
+
+def test_the_cli_fit_of_one_table_is_stored_and_served_by_the_next_process(rgb_file, tmp_path):
+    """The engine's program for one table has no LAPACK call (EngineConfig.lapack), so the CLI
+    stores it compiled, and a new process runs it from the file with the same answer."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, BRDF_FIT_CACHE_DIR=str(tmp_path / "cache"))
+    params = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        cmd = [sys.executable, "-m", "brdf_fit", "fit", str(rgb_file), "--out", str(out), "--quiet"]
+        subprocess.run(cmd, check=True, env=env, capture_output=True)
+        params.append(json.loads((out / "params.json").read_text()))
+        (stored,) = (tmp_path / "cache" / "compiled").glob("*.xla")  # one, kept (not dropped)
+        if k == 0:
+            first = (stored, stored.stat().st_mtime_ns)
+    assert (stored, stored.stat().st_mtime_ns) == first  # read, not written again
+    for key in ("m", "n", "kd", "ks", "cost"):
+        assert params[1][key] == params[0][key]
 
 
 @pytest.mark.parametrize("damage", ["truncated", "flipped", "empty"])
@@ -224,7 +261,7 @@ def test_a_damaged_cache_file_is_traced_anew(tmp_path, damage):
     try:
         x = jnp.arange(4.0)
         program_cache.call("damaged", "v1", lambda v: v * 3.0, x)
-        (path,) = tmp_path.glob("*.jaxexport")
+        (path,) = tmp_path.glob("*.xla")
         data = path.read_bytes()
         data = {
             "truncated": data[: len(data) // 3],
