@@ -6,10 +6,12 @@ every entry point accepts the same input and rejects bad input with the same mes
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .errors import BRDFFitError
@@ -280,6 +282,12 @@ def stack_tables(
     return wi0, wo0, y, np.array(w), ch0
 
 
+@functools.partial(jax.jit, static_argnums=0)
+def _floor_residuals(loss: str, y: Any, cos_i: Any, sqrt_w: Any) -> Any:
+    """The loss residuals at a model of 0 (one compiled program, not a series of eager ones)."""
+    return loss_residuals(loss, jnp.zeros_like(y), y, cos_i, sqrt_w)
+
+
 def nonpositive_summary(
     spec: ModelSpec,
     wi: np.ndarray,
@@ -313,7 +321,7 @@ def nonpositive_summary(
         return doc
     mask = (y <= 0) & (w > 0) & valid[:, None]
     cos_i = np.where(valid, wi[:, 2], 0.0)
-    floor = np.asarray(loss_residuals(spec.loss, np.zeros_like(y), y, cos_i, np.sqrt(w)))
+    floor = np.asarray(_floor_residuals(spec.loss, y, cos_i, np.sqrt(w)))
     share = float(np.sum(np.where(mask, residuals, 0.0) ** 2) / max(2.0 * cost, np.finfo(float).tiny))
     doc.update(
         cost_floor=float(0.5 * np.sum(np.where(mask, floor, 0.0) ** 2)),

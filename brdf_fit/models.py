@@ -32,7 +32,7 @@ an albedo of 1.03 at 75 degrees (``tests/test_models.py``).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import equinox as eqx
 import jax
@@ -60,11 +60,23 @@ FRESNEL_FORMS = ("exact", "schlick", "none", "conductor")
 GEOMETRY_FORMS = ("cook-torrance", "none")
 
 
-def _float_array(x: ArrayLike) -> jax.Array:
-    x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.floating):
-        x = x.astype(jnp.result_type(float))
-    return x
+def _float_array(x: ArrayLike) -> Any:
+    """A traced value as a floating jax array; a concrete one as a NumPy array (module docstring of
+    :class:`CookTorrance`'s constructor: no eager JAX operation on concrete values)."""
+    if isinstance(x, jax.core.Tracer):
+        x = jnp.asarray(x)
+        return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.result_type(float))
+    a = np.asarray(x)
+    return a if np.issubdtype(a.dtype, np.floating) else a.astype(jnp.result_type(float))
+
+
+def _dtype_of(x: ArrayLike) -> Any:
+    """What ``x`` contributes to the parameters' common dtype, as JAX's promotion sees it: a
+    Python float is weakly typed, an integer value becomes the default float."""
+    if type(x) is float:
+        return x
+    dtype = x.dtype if isinstance(x, jax.Array) else jax.dtypes.canonicalize_dtype(np.asarray(x).dtype)
+    return dtype if np.issubdtype(dtype, np.floating) else jnp.result_type(float)
 
 
 def _check_concrete(name: str, x: jax.Array, *, positive: bool, ndim_max: int) -> None:
@@ -140,6 +152,12 @@ class CookTorrance(eqx.Module):
             raise ValueError(f"CookTorrance: fresnel must be one of {FRESNEL_FORMS}, got {fresnel!r}")
         if geometry not in GEOMETRY_FORMS:
             raise ValueError(f"CookTorrance: geometry must be one of {GEOMETRY_FORMS}, got {geometry!r}")
+        # Concrete values are shaped in NumPy and handed to the device once: in a fresh process each
+        # eager jnp operation compiles a small program (5-10 ms each, a tenth of a second for one
+        # CookTorrance); traced values (inside jit, vmap, grad) take the same steps in jnp.
+        traced = any(isinstance(v, jax.core.Tracer) for v in (m, kd, ks, n, k))
+        xp = jnp if traced else np
+        dtype = None if traced else jnp.result_type(*(_dtype_of(v) for v in (m, kd, ks, n)))
         m, kd, ks, n, k = (_float_array(v) for v in (m, kd, ks, n, k))
         _check_concrete("m", m, positive=True, ndim_max=0)
         _check_concrete("n", n, positive=True, ndim_max=0)
@@ -151,7 +169,7 @@ class CookTorrance(eqx.Module):
             )
         _check_concrete("kd", kd, positive=False, ndim_max=1)
         _check_concrete("ks", ks, positive=False, ndim_max=1)
-        kd, ks = jnp.atleast_1d(kd), jnp.atleast_1d(ks)
+        kd, ks = xp.atleast_1d(kd), xp.atleast_1d(ks)
         if kd.shape != ks.shape:
             if kd.shape[0] != 1 and ks.shape[0] != 1:
                 raise ValueError(
@@ -159,9 +177,14 @@ class CookTorrance(eqx.Module):
                     "give the same number, or a scalar for one of them"
                 )
             c = max(kd.shape[0], ks.shape[0])
-            kd, ks = jnp.broadcast_to(kd, (c,)), jnp.broadcast_to(ks, (c,))
-        dtype = jnp.result_type(m, kd, ks, n)
-        self.m, self.kd, self.ks, self.n, self.k = (v.astype(dtype) for v in (m, kd, ks, n, k))
+            kd, ks = xp.broadcast_to(kd, (c,)), xp.broadcast_to(ks, (c,))
+        if traced:
+            dtype = jnp.result_type(m, kd, ks, n)
+            self.m, self.kd, self.ks, self.n, self.k = (v.astype(dtype) for v in (m, kd, ks, n, k))
+        else:
+            self.m, self.kd, self.ks, self.n, self.k = jax.device_put(
+                tuple(np.asarray(v, dtype) for v in (m, kd, ks, n, k))
+            )
         self.fresnel = fresnel
         self.coated = bool(coated)
         self.geometry = geometry

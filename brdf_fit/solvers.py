@@ -34,13 +34,12 @@ References
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
-import optimistix as optx
 
 from . import program_cache
 from ._optional import require
@@ -68,7 +67,13 @@ SUCCESS, MAX_STEPS, NONFINITE, FAILED = 0, 1, 2, 3
 
 def make_optx_solver(name: str, rtol: float, atol: float, spec: ModelSpec | None = None):
     """The optimistix solver object for ``name`` (one of :data:`OPTX_SOLVERS`); ``lm`` is built
-    for the residuals of ``spec``."""
+    for the residuals of ``spec``.
+
+    optimistix and lineax are imported here and in the solves, when a program is traced: a
+    process whose program comes from :mod:`brdf_fit.program_cache` never loads them (0.1 s)."""
+    import lineax as lx
+    import optimistix as optx
+
     if name == "lm":
         if spec is None:
             raise ValueError("the lm solver needs the model spec")
@@ -86,7 +91,10 @@ def make_optx_solver(name: str, rtol: float, atol: float, spec: ModelSpec | None
     raise ValueError(f"not an optimistix solver: {name!r}")
 
 
-def _result_code(result: optx.RESULTS) -> jax.Array:
+def _result_code(result: Any) -> jax.Array:
+    """Our status code of an ``optx.RESULTS``."""
+    import optimistix as optx
+
     code = jnp.where(result == optx.RESULTS.successful, SUCCESS, FAILED)
     code = jnp.where(result == optx.RESULTS.nonlinear_max_steps_reached, MAX_STEPS, code)
     nonfinite = (result == optx.RESULTS.nonfinite) | (result == optx.RESULTS.nonlinear_divergence)
@@ -102,6 +110,8 @@ def optx_solve_one(
     solver, fn: ResidualFn, u0: jax.Array, data: ProblemData, max_steps: int
 ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """One optimistix solve (pure, vmap-able): ``(u, code, steps, cost)``; never raises."""
+    import optimistix as optx
+
     sol = optx.least_squares(fn, solver, u0, args=data, max_steps=max_steps, throw=False)
     u = sol.value
     r = fn(u, data)

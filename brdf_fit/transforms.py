@@ -114,8 +114,11 @@ def vector_to_params(
     coated: bool = False,
     geometry: str = "cook-torrance",
 ) -> CookTorrance:
-    """A :class:`~brdf_fit.CookTorrance` from the constrained vector (no validation under jit)."""
-    theta = jnp.asarray(theta)
+    """A :class:`~brdf_fit.CookTorrance` from the constrained vector (no validation under jit).
+
+    A concrete ``theta`` is sliced in NumPy (eager jnp slices would compile a program each in a
+    fresh process); a traced one in jnp."""
+    theta = jnp.asarray(theta) if isinstance(theta, jax.core.Tracer) else np.asarray(theta)
     c = n_channels
     p = vector_size(c, fresnel)
     if theta.shape[-1] != p:

@@ -69,11 +69,13 @@ def enable_compilation_cache() -> str | None:
     except OSError:
         return None  # a read-only home: run without the cache rather than fail
     jax.config.update("jax_compilation_cache_dir", str(folder))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
+    # every program, however quick to compile: reading one back costs a few ms, compiling the
+    # small ones a fresh process meets (input checks, the summary) 10-80 ms each
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     from .. import program_cache
 
-    program_cache.enable(folder / "exported")  # the traced programs too (see brdf_fit.program_cache)
+    program_cache.enable(folder / "compiled")  # the compiled programs too (see brdf_fit.program_cache)
     return str(folder)
 
 
