@@ -141,7 +141,7 @@ def fit_batch(
         max_steps=int(max_steps),
         grid=True,
         subsample=subsample,
-        lapack=chunk // n_dev > 1,  # a program for one table at a time needs no LAPACK (as fit's)
+        lapack=chunk // n_dev > 1 or subsample,  # one small table at a time: no LAPACK (as in fit)
     )
     run = engine.compiled(cfg)
     shared = [jnp.asarray(x, dtype) for x in (wi, wo)]

@@ -98,8 +98,9 @@ class EngineConfig(eqx.Module):
     #: the grid and the multistart run on the rows the caller gives, then a polish on all rows
     subsample: bool = eqx.field(static=True, default=False)
     rounds: int = eqx.field(static=True, default=MAX_ACTIVE_SET_ROUNDS)
-    #: the covariance's QR and SVD by LAPACK (batches of tables) or without it (one table: a
-    #: program that a new process runs without loading LAPACK; brdf_fit.diagnostics.gauss_newton_stats)
+    #: the covariance's QR and SVD by LAPACK (batches of tables, large tables) or without it (one
+    #: small table: a program that a new process runs without loading LAPACK, which costs it more
+    #: than the factorisation; brdf_fit.diagnostics.gauss_newton_stats)
     lapack: bool = eqx.field(static=True, default=True)
 
 

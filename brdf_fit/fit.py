@@ -157,7 +157,7 @@ def fit(
         max_steps=int(max_steps),
         grid=auto,
         subsample=subsample,
-        lapack=False,  # one table: a program without LAPACK starts faster (EngineConfig.lapack)
+        lapack=subsample,  # a small table: a program without LAPACK starts faster (EngineConfig.lapack)
     )
     # NumPy arrays handed over with device_put: jnp.asarray of a NumPy array compiles a small
     # program per shape and dtype (10-20 ms each in a fresh process, a good part of the CLI's run)
