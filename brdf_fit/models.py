@@ -61,8 +61,8 @@ GEOMETRY_FORMS = ("cook-torrance", "none")
 
 
 def _float_array(x: ArrayLike) -> Any:
-    """A traced value as a floating jax array; a concrete one as a NumPy array (module docstring of
-    :class:`CookTorrance`'s constructor: no eager JAX operation on concrete values)."""
+    """A traced value as a floating jax array; a concrete one as a floating NumPy array (no eager
+    JAX operation on it: :class:`CookTorrance`'s constructor)."""
     if isinstance(x, jax.core.Tracer):
         x = jnp.asarray(x)
         return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.result_type(float))
@@ -180,7 +180,8 @@ class CookTorrance(eqx.Module):
             kd, ks = xp.broadcast_to(kd, (c,)), xp.broadcast_to(ks, (c,))
         if traced:
             dtype = jnp.result_type(m, kd, ks, n)
-            self.m, self.kd, self.ks, self.n, self.k = (v.astype(dtype) for v in (m, kd, ks, n, k))
+            arrays = (jnp.asarray(v).astype(dtype) for v in (m, kd, ks, n, k))
+            self.m, self.kd, self.ks, self.n, self.k = arrays
         else:
             self.m, self.kd, self.ks, self.n, self.k = jax.device_put(
                 tuple(np.asarray(v, dtype) for v in (m, kd, ks, n, k))
