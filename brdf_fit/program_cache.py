@@ -21,6 +21,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -31,8 +32,9 @@ import numpy as np
 __all__ = ["call", "enable", "enabled"]
 
 _DIR: Path | None = None
-#: The files: MAGIC, the SHA-256 of the payload, the payload (a pickled serialized executable).
-MAGIC = b"brdf-fit compiled program 1\n"
+#: The files: MAGIC, the SHA-256 of the payload, the payload (a zlib-compressed pickle of the
+#: serialized executable).
+MAGIC = b"brdf-fit compiled program 2\n"
 SUFFIX = ".xla"
 _LOADED: dict[str, Callable[..., Any]] = {}
 
@@ -134,7 +136,7 @@ def _load_or_compile(key: str, fn: Callable[..., Any], treedef: Any, leaves: lis
             data[len(MAGIC) + 32 :],
         )
         if head == MAGIC and hashlib.sha256(payload).digest() == digest:
-            return deserialize_and_load(*pickle.loads(payload))
+            return deserialize_and_load(*pickle.loads(zlib.decompress(payload)))
     except Exception:
         # No file yet, or one that XLA could not load: compile anew. A damaged file never gets
         # here: its digest does not match.
@@ -153,7 +155,8 @@ def _load_or_compile(key: str, fn: Callable[..., Any], treedef: Any, leaves: lis
             # a program with custom calls (LAPACK on CPU) needs its handlers set up by lowering,
             # which a loaded executable skips: running one segfaults, so it is not stored
             return compiled
-        payload = pickle.dumps(serialize(compiled), protocol=pickle.HIGHEST_PROTOCOL)
+        # compressed: an executable is 2-3 MB, a fifth of that zipped, unzipped in 10 ms
+        payload = zlib.compress(pickle.dumps(serialize(compiled), protocol=pickle.HIGHEST_PROTOCOL), 6)
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_bytes(MAGIC + hashlib.sha256(payload).digest() + payload)
         os.replace(tmp, path)
