@@ -15,8 +15,8 @@ BRDF fit of a few parameters and thousands of residuals that costs in two places
 :class:`FusedLevenbergMarquardt` is an :class:`optimistix.AbstractLeastSquaresSolver` that gets
 ``(cost, A, g)`` in one pass over the samples from the closed-form Jacobian
 (:func:`normal_equations`; no linear operator over the (M, P) Jacobian is built). It solves the
-damped P x P system by an unrolled Cholesky factorisation (vectorised over a batch of fits,
-where a batched LAPACK call would loop), and stops on the tests of MINPACK's ``lmder``
+damped P x P system by a Cholesky factorisation written as vector operations over a batch of
+fits (where a batched LAPACK call would loop), and stops on the tests of MINPACK's ``lmder``
 (Moré 1978), asked of the undamped Gauss-Newton step ``-A^-1 g`` at each accepted point rather
 than of the damped step just taken (a damped step is small also where the damping holds it back):
 
@@ -95,13 +95,24 @@ def normal_equations(
     return 0.5 * jnp.dot(r, r), jac.T @ jac, jac.T @ r
 
 
+#: Largest P whose Cholesky factorisation is unrolled: ~P^3 / 3 scalar operations in the program,
+#: quick for the 4-9 parameters of a grey or RGB fit, but minutes of XLA compilation for a
+#: spectral table's 64 (2 + 2 x 31); above it the factorisation is a loop over columns.
+UNROLL_MAX = 12
+
+
 def solve_spd(m: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
     """``(x, ok)`` with ``m x = b`` for a small symmetric positive-definite ``m`` (P, P).
 
-    Cholesky factorisation unrolled over the static size P (P <= ~10 here), so that under ``vmap``
-    every operation is one vector operation over the batch. ``ok`` is False when a pivot is not
-    positive (``m`` not positive definite to working precision).
+    Cholesky factorisation (Golub & Van Loan 2013, "Matrix Computations", 4th ed., Sec. 4.2),
+    written so that under ``vmap`` every operation is one vector operation over the batch, where a
+    batched LAPACK call would loop over the fits: unrolled over the static size P up to
+    :data:`UNROLL_MAX`, a ``fori_loop`` over the columns above it. ``ok`` is False when a pivot
+    is not positive (``m`` not positive definite to working precision); the solve then goes on
+    with that pivot taken as 1.
     """
+    if b.shape[-1] > UNROLL_MAX:
+        return _solve_spd_loop(m, b)
     p = b.shape[-1]
     low: list[list[Any]] = [[None] * p for _ in range(p)]
     ok = jnp.array(True)
@@ -122,6 +133,39 @@ def solve_spd(m: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
         t = z[i] - sum((low[k][i] * x[k] for k in range(i + 1, p)), start=jnp.zeros_like(z[i]))
         x[i] = t / low[i][i]
     return jnp.stack(x), ok
+
+
+def _solve_spd_loop(m: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """:func:`solve_spd` as loops over the columns: the program's size does not grow with P.
+
+    The factor is built column by column (left-looking): the columns of ``low`` from ``j`` on are
+    still 0, so ``low @ low[j]`` sums over ``k < j`` only; the two triangular solves use the same
+    zeros for the entries not yet computed.
+    """
+    p = b.shape[-1]
+    idx = jnp.arange(p)
+
+    def column(j, carry):
+        low, ok = carry
+        v = m[:, j] - low @ low[j]
+        s = v[j]
+        d = jnp.sqrt(jnp.where(s > 0, s, 1.0))
+        col = jnp.where(idx > j, v / d, jnp.where(idx == j, d, 0.0))
+        return low.at[:, j].set(col), ok & (s > 0)
+
+    low, ok = jax.lax.fori_loop(0, p, column, (jnp.zeros_like(m), jnp.array(True)))
+    diag = jnp.diagonal(low)
+
+    def forward(i, z):
+        return z.at[i].set((b[i] - low[i] @ z) / diag[i])
+
+    def backward(k, x):
+        i = p - 1 - k
+        return x.at[i].set((z[i] - low[:, i] @ x) / diag[i])
+
+    z = jax.lax.fori_loop(0, p, forward, jnp.zeros_like(b))
+    x = jax.lax.fori_loop(0, p, backward, jnp.zeros_like(b))
+    return x, ok
 
 
 class _State(eqx.Module):

@@ -16,14 +16,14 @@ from test_fit import CASES  # the recovery grid of the fit's own tests
 
 import brdf_fit as bf
 from brdf_fit.jacobian import ResidualFn
-from brdf_fit.lm import normal_equations, solve_spd
+from brdf_fit.lm import UNROLL_MAX, normal_equations, solve_spd
 from brdf_fit.residuals import ModelSpec, ProblemData, geometry_terms
 from brdf_fit.solvers import MAX_STEPS, NONFINITE, SUCCESS, make_optx_solver, optx_solve_one, solve
 from brdf_fit.transforms import to_unconstrained
 from data_loaders import synthetic
 
 
-@pytest.mark.parametrize("p", [1, 2, 4, 8, 10])
+@pytest.mark.parametrize("p", [1, 2, 4, 8, 10, UNROLL_MAX + 1, 64])
 def test_solve_spd_matches_numpy(p):
     rng = np.random.default_rng(p)
     for _ in range(5):
@@ -35,10 +35,30 @@ def test_solve_spd_matches_numpy(p):
         np.testing.assert_allclose(np.asarray(x), np.linalg.solve(m, b), rtol=1e-8, atol=1e-10)
 
 
-def test_solve_spd_flags_an_indefinite_matrix():
-    m = np.diag([1.0, -2.0, 3.0])
-    _, ok = solve_spd(jnp.asarray(m), jnp.ones(3))
+@pytest.mark.parametrize("p", [3, UNROLL_MAX + 2])
+def test_solve_spd_flags_an_indefinite_matrix(p):
+    m = np.diag(np.r_[1.0, -2.0, np.arange(3.0, p + 1)])
+    _, ok = solve_spd(jnp.asarray(m), jnp.ones(p))
     assert not bool(ok)
+
+
+def test_solve_spd_of_a_spectral_table_compiles_to_a_loop_not_p_cubed_operations():
+    """P = 64 (2 + 2 x 31 bands) unrolled is ~90,000 scalar operations per solve; the loop form's
+    program does not grow with P."""
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(2, 64, 64))
+    m = jnp.asarray(q @ np.swapaxes(q, 1, 2) + np.eye(64))
+    b = jnp.asarray(rng.normal(size=(2, 64)))
+    small = jax.jit(jax.vmap(solve_spd)).lower(
+        m[:, : UNROLL_MAX + 1, : UNROLL_MAX + 1], b[:, : UNROLL_MAX + 1]
+    )
+    large = jax.jit(jax.vmap(solve_spd)).lower(m, b)
+    assert len(large.as_text()) < 1.2 * len(small.as_text())
+    x, ok = jax.jit(jax.vmap(solve_spd))(m, b)
+    assert bool(jnp.all(ok))
+    np.testing.assert_allclose(
+        np.asarray(x), np.linalg.solve(np.asarray(m), np.asarray(b)[..., None])[..., 0], rtol=1e-8
+    )
 
 
 def test_solve_spd_vectorises_over_a_batch():

@@ -1,0 +1,32 @@
+"""Tables with many channels (spectral bands) fit, and compile to a program of bounded size.
+
+A 31-band table has P = 2 + 2 x 31 = 64 parameters. The solver's Cholesky factorisation is
+unrolled for the few parameters of a grey or RGB fit and a loop above ``UNROLL_MAX``; unrolled at
+P = 64 the engine took more than five minutes and 15 GB of memory to compile.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import brdf_fit as bf
+from brdf_fit.lm import UNROLL_MAX
+from data_loaders import synthetic
+
+#: bands enough to put P = 2 + 2 x bands above the unrolled size, few enough for a quick compile
+BANDS = UNROLL_MAX // 2 + 2
+
+
+def test_noise_free_recovery_of_a_table_with_more_bands_than_the_unrolled_solve():
+    rng = np.random.default_rng(7)
+    kd = rng.uniform(0.02, 0.6, BANDS)
+    ks = rng.uniform(0.1, 0.5, BANDS)
+    truth = bf.CookTorrance(m=0.15, kd=kd, ks=ks, n=1.6)
+    names = [f"b{k:02d}" for k in range(BANDS)]
+    wi, wo = synthetic.cornell_geometry()
+    result = bf.fit(synthetic.measure(truth, wi, wo, names))
+    assert 2 + 2 * BANDS > UNROLL_MAX
+    assert result.status == "converged", result.message
+    expected = np.concatenate([[0.15, 1.6], kd, ks])
+    np.testing.assert_allclose(result.theta, expected, rtol=1e-6)
+    assert result.channels == tuple(names)
