@@ -19,6 +19,11 @@
     SciPy fits from the engine's grid starts (a subset, extrapolated), with the time per sample and
     LM step next to ``evaluate``'s time per sample.
 (e) ``brdf-fit fit`` on a shipped Cornell RGB file with warm caches against ``python -c "import jax"``.
+(f) Per-texel fits on the peer's own recipe (``ct_ceres texel``: 16,384 texels of 64 samples at one
+    shared geometry, L2, its truth ranges; our draws), side by side with the peer: runs
+    interleaved, medians, fits within 1 % of the cost at the truth counted on both sides, the
+    time of each stage of the lockstep solver (:mod:`brdf_fit.fitting._lockstep`), and the size
+    (HLO instructions) and compile time of its step program.
 
 Medians of several runs. Prints a table and writes JSON (``--json``, default ``bench_fit.json`` in
 the current folder; ``bench_*.json`` is git-ignored). Run: ``python scripts/bench_fit.py``.
@@ -494,6 +499,151 @@ def bench_ceres(binary: Path | None, repeats: int) -> dict:
     return out
 
 
+# ---------------------------------------------------------------- (f) the peer's texel recipe
+def peer_texels(n_texels: int = 16384, n_samples: int = 64, seed: int = 777):
+    """``ct_ceres texel``'s recipe (its source, runTexel): cos theta ~ U[0.1, 1], phi ~ U[0, 2 pi)
+    for wi and wo of one shared geometry; per texel m ~ U(0.1, 0.5), n ~ U(1.3, 2.0),
+    kd ~ U(0.05, 0.5), ks ~ U(0.2, 0.9); y = f * exp(0.02 N(0, 1)). Returns ``wi, wo, y (T, S, 1)``
+    and the L2 cost at the truth per texel (our own draws, the peer's distributions)."""
+    rng = np.random.default_rng(seed)
+
+    def dirs():
+        c, ph = rng.uniform(0.1, 1.0, n_samples), rng.uniform(0.0, 2 * np.pi, n_samples)
+        sn = np.sqrt(1 - c * c)
+        return np.stack([sn * np.cos(ph), sn * np.sin(ph), c], axis=1)
+
+    wi, wo = dirs(), dirs()
+    lo, hi = np.array([0.1, 1.3, 0.05, 0.2]), np.array([0.5, 2.0, 0.5, 0.9])
+    truth = lo + (hi - lo) * rng.random((n_texels, 4))
+    f = np.stack(
+        [
+            np.asarray(bf.evaluate(bf.CookTorrance(m=t[0], n=t[1], kd=[t[2]], ks=[t[3]]), wi, wo))[:, 0]
+            for t in truth
+        ]
+    )
+    y = f * np.exp(0.02 * rng.standard_normal(f.shape))
+    return wi, wo, y[..., None], 0.5 * np.sum((f - y) ** 2, axis=1)
+
+
+def run_ceres_texel(binary: Path, repeats: int) -> dict:
+    """``ct_ceres texel REPEATS``: its median wall time, mean iterations and good fits."""
+    import subprocess
+
+    out = subprocess.run(
+        [str(binary), "texel", str(repeats)], capture_output=True, text=True, check=True
+    ).stdout
+    row = [line.split() for line in out.splitlines() if line and line.split()[0].isdigit()][-1]
+    return {
+        "texels": int(row[0]),
+        "median_s": float(row[1]),
+        "mean_iterations": float(row[3]),
+        "good": int(row[4]),
+    }
+
+
+def lockstep_stages(values, wi, wo) -> dict:
+    """Seconds in each compiled stage of one fit_batch (each call waited for, so a little slower
+    than the run it describes), and the number of calls."""
+    from brdf_fit.fitting import _lockstep
+
+    spent: dict[str, float] = {}
+
+    def timed(name, fn):
+        def run(*a, **k):
+            t0 = time.perf_counter()
+            out = jax.block_until_ready(fn(*a, **k))
+            spent[name] = spent.get(name, 0.0) + time.perf_counter() - t0
+            spent[name + " calls"] = spent.get(name + " calls", 0) + 1
+            return out
+
+        return run
+
+    saved = (
+        _lockstep._programs,
+        _lockstep._grid_starts,
+        _lockstep._active_program,
+        _lockstep._answer_program,
+    )
+    programs = saved[0]
+    _lockstep._programs = lambda *a: tuple(
+        timed(n, f) for n, f in zip(("init", "steps"), programs(*a), strict=True)
+    )
+    _lockstep._grid_starts = timed("start (grid)", saved[1])
+    _lockstep._active_program = lambda spec: timed("active set", saved[2](spec))
+    _lockstep._answer_program = lambda cfg: timed("answer", saved[3](cfg))
+    try:
+        t0 = time.perf_counter()
+        fit_batch(values, wi, wo, channels=["Y"], loss="l2")
+        spent["total"] = time.perf_counter() - t0
+    finally:
+        _lockstep._programs, _lockstep._grid_starts, _lockstep._active_program, _lockstep._answer_program = (
+            saved
+        )
+    return spent
+
+
+def step_program_size(n_samples: int) -> dict:
+    """HLO size and compile time of the lockstep step program for a full chunk of texels."""
+    from brdf_fit.fitting import _lockstep
+
+    spec = ModelSpec(n_channels=1, loss="l2")
+    rows = max(_lockstep.SMALL_CHUNK, _lockstep.CHUNK_VALUES // n_samples)
+    wi, wo = synthetic.random_pairs(n_samples, seed=1)
+    geom = geometry_terms(jnp.asarray(wi), jnp.asarray(wo))
+    init, segment = _lockstep._programs(spec, 1.01e-8, 1e-10)  # tolerances of its own: a new program
+    data = _lockstep._Rows(
+        y=jnp.ones((rows, n_samples, 1)), sqrt_w=jnp.ones((rows, n_samples, 1)),
+        free=jnp.ones((rows, 4), bool), fixed=jnp.zeros((rows, 4)),
+    )  # fmt: skip
+    u = jnp.zeros((rows, 4))
+    state, _ = init(u, geom, data)
+    lowered = segment.lower(u, state, geom, data, np.int32(512), np.int32(4))
+    t0 = time.perf_counter()
+    compiled = lowered.compile()
+    seconds = time.perf_counter() - t0
+    text = compiled.as_text()
+    return {
+        "rows_per_call": rows,
+        "hlo_instructions": sum(1 for line in text.splitlines() if " = " in line),
+        "hlo_chars": len(text),
+        "compile_s": seconds,
+    }
+
+
+def bench_peer_texels(binary: Path | None, n_texels: int, repeats: int) -> dict:
+    wi, wo, values, cost_truth = peer_texels(n_texels)
+    t0 = time.perf_counter()
+    fit_batch(values, wi, wo, channels=["Y"], loss="l2")
+    first = time.perf_counter() - t0
+    ours, peer = [], []
+    for _ in range(repeats):  # interleaved: both sides see the same machine
+        t0 = time.perf_counter()
+        res = fit_batch(values, wi, wo, channels=["Y"], loss="l2")
+        ours.append(time.perf_counter() - t0)
+        if binary is not None:
+            peer.append(run_ceres_texel(binary, 1))
+    good = int(np.sum(res.cost <= 1.01 * cost_truth + 1e-12))
+    out = {
+        "n_texels": n_texels,
+        "n_samples": values.shape[1],
+        "fit_batch_s": statistics.median(ours),
+        "fit_batch_runs_s": ours,
+        "fit_batch_first_call_s": first,
+        "fit_batch_good": good,
+        "fit_batch_converged": int(np.sum(res.ok)),
+        "fit_batch_mean_steps": float(np.mean(res.steps)),
+        "stages_s": lockstep_stages(values, wi, wo),
+        "step_program": step_program_size(values.shape[1]),
+    }
+    if peer:
+        out["ceres_s"] = statistics.median(p["median_s"] for p in peer)
+        out["ceres_runs_s"] = [p["median_s"] for p in peer]
+        out["ceres_good"] = peer[-1]["good"]
+        out["ceres_mean_iterations"] = peer[-1]["mean_iterations"]
+        out["speedup_vs_ceres"] = out["ceres_s"] / out["fit_batch_s"]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=100_000)
@@ -505,10 +655,16 @@ def main(argv: list[str] | None = None) -> int:
         "--ceres", default=None, help="the peer's ct_ceres binary (default: found beside the checkout)"
     )
     ap.add_argument("--skip-batch", action="store_true")
+    ap.add_argument("--only-texels", action="store_true", help="run (f) alone")
     ap.add_argument("--texels", type=int, default=16384, help="per-texel fits (d): texels of 64 samples")
     args = ap.parse_args(argv)
 
     print(f"jax {jax.__version__} on {jax.devices()}, {os.cpu_count()} CPUs, float64")
+    if args.only_texels:
+        f = bench_peer_texels(find_ceres(args.ceres), args.texels, args.repeats)
+        print(json.dumps(f, indent=1))
+        args.json.write_text(json.dumps({"peer_texels": f}, indent=2) + "\n")
+        return 0
     a = bench_one(args.samples, args.repeats)
     b = None
     if not args.skip_batch:
@@ -516,6 +672,7 @@ def main(argv: list[str] | None = None) -> int:
     c = bench_ceres(find_ceres(args.ceres), args.repeats)
     d = bench_texels(args.texels, 64, min(args.loop_subset, args.texels), max(1, args.repeats // 2))
     e = bench_cli(args.repeats)
+    f = bench_peer_texels(find_ceres(args.ceres), args.texels, args.repeats)
     print("\n".join(report(a, b, args.repeats)))
     if "ratios" in c:
         print(
@@ -554,6 +711,26 @@ def main(argv: list[str] | None = None) -> int:
             f"{e['import_jax_s']:.2f} s: {e['above_import_jax_s']:.2f} s above it (goal <= 1.0 s)"
         )
 
+    runs, first = len(f["fit_batch_runs_s"]), f["fit_batch_first_call_s"]
+    print(
+        f"\n(f) per-texel on the peer's recipe, {f['n_texels']} x {f['n_samples']}, L2: fit_batch "
+        f"{f['fit_batch_s']:.3f} s (median of {runs}; first call {first:.1f} s), {f['fit_batch_good']} "
+        f"within 1 % of the cost at the truth, {f['fit_batch_mean_steps']:.1f} steps on average"
+    )
+    if "ceres_s" in f:
+        print(
+            f"  Ceres texel mode {f['ceres_s']:.3f} s ({f['ceres_good']} good, "
+            f"{f['ceres_mean_iterations']:.1f} iterations), interleaved: "
+            f"{f['speedup_vs_ceres']:.2f}x (goal >= 5x)"
+        )
+    stages = {k: v for k, v in f["stages_s"].items() if not k.endswith("calls")}
+    print("  stages: " + ", ".join(f"{k} {v:.3f} s" for k, v in stages.items()))
+    sp = f["step_program"]
+    print(
+        f"  step program ({sp['rows_per_call']} rows a call): {sp['hlo_instructions']} HLO instructions, "
+        f"compiled in {sp['compile_s']:.2f} s"
+    )
+
     doc = {
         "python": sys.version.split()[0],
         "platform": platform.platform(),
@@ -564,6 +741,7 @@ def main(argv: list[str] | None = None) -> int:
         "ceres": c,
         "texels": d,
         "cli": e,
+        "peer_texels": f,
     }
     args.json.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"\nwrote {args.json}")

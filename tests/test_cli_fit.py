@@ -257,23 +257,21 @@ def test_a_program_with_custom_calls_is_run_but_not_stored(tmp_path):
 
 
 def test_the_cli_fit_of_one_table_is_stored_and_served_by_the_next_process(rgb_file, tmp_path):
-    """The engine's program for one table has no LAPACK call (EngineConfig.lapack), so the CLI
-    stores it compiled, and a new process runs it from the file with the same answer."""
+    """The fit's programs for one table have no LAPACK call (EngineConfig.lapack), so the CLI
+    stores them compiled, and a new process runs them from their files with the same answer."""
     import os
     import subprocess
     import sys
 
     env = dict(os.environ, BRDF_FIT_CACHE_DIR=str(tmp_path / "cache"))
-    params = []
+    params, stored = [], []
     for k in range(2):
         out = tmp_path / f"run{k}"
         cmd = [sys.executable, "-m", "brdf_fit", "fit", str(rgb_file), "--out", str(out), "--quiet"]
         subprocess.run(cmd, check=True, env=env, capture_output=True)
         params.append(json.loads((out / "params.json").read_text()))
-        (stored,) = (tmp_path / "cache" / "compiled").glob("*.xla")  # one, kept (not dropped)
-        if k == 0:
-            first = (stored, stored.stat().st_mtime_ns)
-    assert (stored, stored.stat().st_mtime_ns) == first  # read, not written again
+        stored.append({p.name: p.stat().st_mtime_ns for p in (tmp_path / "cache" / "compiled").glob("*.xla")})
+    assert stored[0] and stored[1] == stored[0]  # read by the second process, none written again
     for key in ("m", "n", "kd", "ks", "cost"):
         assert params[1][key] == params[0][key]
 

@@ -36,6 +36,7 @@ import numpy as np
 from brdf_fit._errors import BRDFFitError
 from brdf_fit._progress import progress_bar
 from brdf_fit.fitting import _engine as engine
+from brdf_fit.fitting import _lockstep as lockstep
 from brdf_fit.fitting._bound_intervals import BoundProblem, bound_upper_limits
 from brdf_fit.fitting._covariance import ILL_CONDITIONED
 from brdf_fit.fitting._fit import FitSetup
@@ -44,7 +45,15 @@ from brdf_fit.fitting._options import FitOptions
 from brdf_fit.fitting._parameters import parameter_names
 from brdf_fit.fitting._problem import ModelSpec
 from brdf_fit.fitting._result import BatchFitResult, fit_status, unseen_lobe
-from brdf_fit.fitting._warnings import identifiability_warnings
+from brdf_fit.fitting._solvers import SUCCESS
+from brdf_fit.fitting._warnings import (
+    DIELECTRIC_N_MAX,
+    HIGH_CORRELATION,
+    OPTICAL_UNBOUNDED,
+    TRADEOFF_CORRELATION,
+    FitWarning,
+    identifiability_warnings,
+)
 
 __all__ = ["DEFAULT_CHUNK_PER_DEVICE", "BatchFitResult", "fit_batch"]
 
@@ -180,6 +189,16 @@ def fit_batch(
             on_chunk(chunk - pad)
         return jax.tree_util.tree_map(lambda *vs: np.concatenate(vs), *parts)
 
+    if solver == "lm" and not subsample:
+        # the default solver: the batch as one block-diagonal problem, solved in lockstep
+        yd, wd = np.asarray(y, dtype), np.asarray(w, dtype)
+        robust_cov = covariance == "robust"
+        res = lockstep.fit_tables(
+            cfg, wi, wo, yd, wd, ~held_user, fixed_vals, mg, ng, robust_cov, devices=devices
+        )
+        bar.update(b)
+        bar.close()
+        return _assemble(res, _setup(cfg, opts, chans, names, held_user, (wi, wo, y, w), mg), t_start, n_dev)
     # A vmap-ed solve runs as long as its slowest table: the default solver first runs every table
     # with at most FIRST_PASS_STEPS steps per solve, then solves the few that reached that again,
     # from their start, with max_steps (the same program; a table's answer is that of one pass).
@@ -191,20 +210,23 @@ def fit_batch(
         for mine, v in zip(jax.tree_util.tree_leaves(res), jax.tree_util.tree_leaves(redo), strict=True):
             mine[again] = v
     bar.close()
-    setup = FitSetup(
-        spec=spec,
+    return _assemble(res, _setup(cfg, opts, chans, names, held_user, (wi, wo, y, w), mg), t_start, n_dev)
+
+
+def _setup(cfg: engine.EngineConfig, opts: FitOptions, chans, names, held_user, table, m_grid) -> FitSetup:
+    return FitSetup(
+        spec=cfg.spec,
         model="cook-torrance",
-        solver=solver,
-        covariance=covariance,
+        solver=cfg.solver,
+        covariance=opts.engine_covariance,
         channels=tuple(chans),
         names=tuple(names),
         held_user=held_user,
-        max_steps=int(max_steps),
-        dtype=dtype,
-        table=(wi, wo, y, w),
-        m_grid=mg,
+        max_steps=cfg.max_steps,
+        dtype=np.dtype(jnp.result_type(float)),
+        table=table,
+        m_grid=m_grid,
     )
-    return _assemble(res, setup, t_start, n_dev)
 
 
 def _per_device(run, devices, shared, shared_after, per_table, after) -> engine.TableFit:
@@ -220,52 +242,124 @@ def _per_device(run, devices, shared, shared_after, per_table, after) -> engine.
     return jax.tree_util.tree_map(lambda *vs: np.concatenate([np.asarray(v) for v in vs]), *outs)
 
 
+def _table_status(res: engine.TableFit, setup: FitSetup, i: int) -> tuple[str, str]:
+    """``(status, message)`` of table ``i`` of the engine's answers."""
+    spec, free_user = setup.spec, ~setup.held_user
+    wi, wo, y, w = setup.table
+    a, m = res.answer, res.answer.metrics
+    finite = bool(a.finite[i]) and bool(np.isfinite(a.cost[i]))
+    c, theta = spec.n_channels, a.theta[i]
+    widths = setup.m_grid if free_user[0] else theta[:1]
+    dead = unseen_lobe(
+        (free_user & ~a.free[i])[2 + c : 2 + 2 * c],
+        int(m.lobe_reach[i]),
+        float(m.peak_reflectance[i]),
+        lambda: engine.lobe_release_gain(spec, theta, wi, wo, y[i], w[i], widths),
+        int(np.sum(w[i] > 0)),
+    )
+    return fit_status(
+        int(a.code[i]), finite, float(a.stats.condition_number[i]), ILL_CONDITIONED, setup.max_steps, dead
+    )
+
+
+class _TableWarnings(Sequence):
+    """The named warnings of each table (a sequence of tuples of :class:`FitWarning`), made when a
+    table's are first read: on per-texel batches the reports of thousands of tables cost more
+    than their fits, and most callers read the arrays only."""
+
+    def __init__(self, res: engine.TableFit, setup: FitSetup, plain: np.ndarray):
+        self._res, self._setup, self._plain = res, setup, plain
+        self._made: dict[int, tuple[FitWarning, ...]] = {}
+
+    def __len__(self) -> int:
+        return int(self._plain.size)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return tuple(self[k] for k in range(*i.indices(len(self))))
+        k = range(len(self))[i]  # the IndexError and negative indices of a tuple
+        if k not in self._made:
+            self._made[k] = () if self._plain[k] else _table_warnings(self._res, self._setup, k)
+        return self._made[k]
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and tuple(self) == tuple(other)
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        return f"<warnings of {len(self)} tables>"
+
+
+def _table_warnings(res: engine.TableFit, setup: FitSetup, i: int) -> tuple[FitWarning, ...]:
+    """:func:`identifiability_warnings` of table ``i`` (none where its answer is not finite)."""
+    spec, free_user = setup.spec, ~setup.held_user
+    a, m = res.answer, res.answer.metrics
+    if not (bool(a.finite[i]) and bool(np.isfinite(a.cost[i]))):
+        return ()
+    stats = jax.tree_util.tree_map(lambda v: v[i], a.stats)
+    warning = identifiability_warnings(
+        theta=a.theta[i],
+        names=list(setup.names),
+        n_channels=spec.n_channels,
+        free=free_user,
+        bound=free_user & ~a.free[i],
+        stats=stats,
+        fresnel=spec.fresnel,
+        specular_share=float(m.specular_share[i]),
+        lobe_samples=int(m.lobe_samples[i]),
+        max_theta_d_deg=float(m.max_theta_d_deg[i]),
+    )
+    return tuple(warning)
+
+
+def _plain_tables(res: engine.TableFit, setup: FitSetup, warnings: bool = False) -> np.ndarray:
+    """(B,) bool: the tables whose status is "converged" with no warning, found by array tests that
+    cover every condition of :func:`fit_status`, :func:`unseen_lobe` and
+    :func:`identifiability_warnings` (each a superset of the condition it stands for; the
+    others get the per-table report, and ``tests/test_lockstep.py`` checks both agree)."""
+    a, m, st = res.answer, res.answer.metrics, res.answer.stats
+    free_user = ~setup.held_user
+    b, p = a.theta.shape
+    ok = np.asarray(a.finite, bool) & np.isfinite(a.cost) & (a.code == int(SUCCESS))
+    ok &= np.isfinite(st.condition_number) & (st.condition_number <= ILL_CONDITIONED)
+    ok &= np.asarray(m.lobe_reach) > 0  # unseen_lobe is False
+    if not warnings:
+        return ok
+    ok &= ~np.any(free_user[None, :] & ~np.asarray(a.free, bool), axis=1)  # nothing at a bound
+    if setup.spec.fresnel == "conductor":
+        return np.zeros(b, bool)  # its trade-off test is left to the per-table report
+    ok &= np.asarray(m.specular_share) >= 1e-4
+    # n_implausible and n_unbounded
+    ok &= ~free_user[1] | (a.theta[:, 1] <= min(DIELECTRIC_N_MAX, OPTICAL_UNBOUNDED))
+    ok &= ~free_user[0] | (np.asarray(m.lobe_samples) >= 3)
+    # n_ks_tradeoff and high_correlation: a pair of identified parameters correlated beyond the
+    # lower threshold, one of them with a relative standard error above the smaller limit
+    corr = np.where(np.eye(p, dtype=bool)[None], 0.0, np.nan_to_num(np.abs(st.correlation), nan=0.0))
+    ident = np.asarray(st.identified, bool)
+    scale = np.where(np.arange(p) == 1, np.abs(a.theta - 1.0), np.abs(a.theta))  # n's test: se > 0.1 (n - 1)
+    loose = np.asarray(st.stderr) > 0.05 * np.maximum(scale, 1e-300)
+    pair = ident[:, :, None] & ident[:, None, :] & (loose[:, :, None] | loose[:, None, :])
+    ok &= np.max(np.where(pair, corr, 0.0), axis=(1, 2)) <= min(TRADEOFF_CORRELATION, HIGH_CORRELATION)
+    return ok
+
+
 def _assemble(res: engine.TableFit, setup: FitSetup, t_start: float, n_dev: int) -> BatchFitResult:
     """The :class:`BatchFitResult` of the engine's answers (the tables' ``values, weights`` (B, N, C)
     in ``setup.table``): statuses, warnings and the upper limits of the parameters held at a bound."""
-    spec, held_user, names, m_grid = setup.spec, setup.held_user, list(setup.names), setup.m_grid
-    max_steps, covariance = setup.max_steps, setup.covariance
+    spec, held_user, max_steps, covariance = setup.spec, setup.held_user, setup.max_steps, setup.covariance
     wi, wo, y, w = setup.table
     a, m = res.answer, res.answer.metrics
     b = a.theta.shape[0]
-    statuses, messages, warns = [], [], []
-    free_user = ~held_user
+    statuses, messages = [], []
+    plain = _plain_tables(res, setup)
+    plain_status = fit_status(int(SUCCESS), True, 1.0, ILL_CONDITIONED, max_steps)
     for i in range(b):
-        finite = bool(a.finite[i]) and bool(np.isfinite(a.cost[i]))
-        c, theta = spec.n_channels, a.theta[i]
-        widths = m_grid if free_user[0] else theta[:1]
-        dead = unseen_lobe(
-            (free_user & ~a.free[i])[2 + c : 2 + 2 * c],
-            int(m.lobe_reach[i]),
-            float(m.peak_reflectance[i]),
-            lambda: engine.lobe_release_gain(spec, theta, wi, wo, y[i], w[i], widths),  # noqa: B023
-            int(np.sum(w[i] > 0)),
-        )
-        status, message = fit_status(
-            int(a.code[i]), finite, float(a.stats.condition_number[i]), ILL_CONDITIONED, max_steps, dead
-        )
+        # converged, well conditioned, a lobe that samples see: no per-table work
+        status, message = plain_status if plain[i] else _table_status(res, setup, i)
         statuses.append(status)
         messages.append(message)
-        if finite:
-            stats = jax.tree_util.tree_map(lambda v: v[i], a.stats)  # noqa: B023
-            warns.append(
-                tuple(
-                    identifiability_warnings(
-                        theta=a.theta[i],
-                        names=names,
-                        n_channels=spec.n_channels,
-                        free=free_user,
-                        bound=free_user & ~a.free[i],
-                        stats=stats,
-                        fresnel=spec.fresnel,
-                        specular_share=float(m.specular_share[i]),
-                        lobe_samples=int(m.lobe_samples[i]),
-                        max_theta_d_deg=float(m.max_theta_d_deg[i]),
-                    )
-                )
-            )
-        else:
-            warns.append(())
+    free_user = ~held_user
     # a held-at-bound parameter has no standard error (NaN) but a one-sided upper limit, as in fit()
     bound = free_user[None, :] & ~a.free.astype(bool)
     finite_rows = np.asarray(a.finite, bool)[:, None]
@@ -284,7 +378,7 @@ def _assemble(res: engine.TableFit, setup: FitSetup, t_start: float, n_dev: int)
         metrics={k: getattr(m, k) for k in ("rms_loss", "relative_rms", "log_rms", "rms")},
         status=tuple(statuses),
         messages=tuple(messages),
-        warnings=tuple(warns),
+        warnings=_TableWarnings(res, setup, _plain_tables(res, setup, warnings=True)),
         steps=res.steps,
         free=a.free,
         residuals=a.residuals,

@@ -395,12 +395,25 @@ def _distinct_grid(cost: jax.Array, free: jax.Array, n_grid: jax.Array | None = 
     return jnp.where(repeat, jnp.inf, cost)
 
 
+#: Costs of two starts' answers within this relative difference are a tie (the solvers agree on
+#: a final cost to about 1e-9 of it): the earlier start, the better grid point, is kept.
+COST_TIE = 1e-10
+
+
 def best_start(code: jax.Array, cost: jax.Array, real: jax.Array) -> jax.Array:
-    """Index of the best start: converged ones first, then by cost, then by position."""
-    k = cost.shape[0]
+    """Index of the best start: converged ones first, then the lowest cost, and among costs that
+    tie to :data:`COST_TIE` the first by position.
+
+    Without the tie a flat direction would pick its answer by rounding: two starts reaching the
+    same minimum cost on either side of an undetermined n (1.52 and 169, costs 5e-13 apart) swap
+    their order with the order of a sum over the samples.
+    """
     ok = (code == SUCCESS) & real
-    key = jnp.where(real, jnp.where(jnp.isfinite(cost), cost, jnp.inf), jnp.inf)
-    return jnp.lexsort((jnp.arange(k), key, ~ok, ~real))[0]
+    key = jnp.where(real & jnp.isfinite(cost), cost, jnp.inf)
+    pool = jnp.where(jnp.any(ok), ok, real)
+    least = jnp.min(jnp.where(pool, key, jnp.inf))
+    near = pool & (key <= least + COST_TIE * jnp.abs(jnp.where(jnp.isfinite(least), least, 0.0)))
+    return jnp.argmax(near)  # the first that ties (0 when none is real)
 
 
 def problems(cfg: EngineConfig, wi, wo, y, w, free_user, fixed_vals, rows) -> tuple[ProblemData, ProblemData]:

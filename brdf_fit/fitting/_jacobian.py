@@ -24,6 +24,8 @@ Derivatives with respect to the data (``jax.jvp`` in ``data``) stay exact, by th
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -34,7 +36,14 @@ from brdf_fit.fitting._losses import loss_residuals
 from brdf_fit.fitting._problem import ModelSpec, ProblemData, residuals_theta, theta_of
 from brdf_fit.physics import beckmann_ndf_dm, beckmann_ndf_tan2, diffuse_basis_derivative, linear_basis_terms
 
-__all__ = ["ResidualFn", "residuals_and_jacobian", "residuals_and_jacobian_theta", "residuals_u"]
+__all__ = [
+    "CompactJacobian",
+    "ResidualFn",
+    "compact_jacobian_theta",
+    "residuals_and_jacobian",
+    "residuals_and_jacobian_theta",
+    "residuals_u",
+]
 
 
 def residuals_and_jacobian(spec: ModelSpec, u: jax.Array, data: ProblemData) -> tuple[jax.Array, jax.Array]:
@@ -47,14 +56,28 @@ def residuals_and_jacobian(spec: ModelSpec, u: jax.Array, data: ProblemData) -> 
     return r, jac_theta * dtheta_du
 
 
-def residuals_and_jacobian_theta(
-    spec: ModelSpec, theta: jax.Array, data: ProblemData
-) -> tuple[jax.Array, jax.Array]:
-    """``(r (M,), d r / d theta (M, P))`` at the constrained ``theta``, in closed form: the
-    Jacobian in every parameter, held or not (what ``jax.jacfwd`` of
-    :func:`~brdf_fit.fitting.residuals_theta` gives, at a fifth of its cost)."""
+class CompactJacobian(NamedTuple):
+    """The Jacobian of the residuals (N, C) in theta, column by column in the shape of the residuals.
+
+    A kd or ks moves only the residuals of its own channel, so that its C columns of the dense
+    (N C, P) Jacobian are one (N, C) array; m, n (and a conductor's k) move every channel. The
+    normal equations of a fit are then sums over the samples of products of these arrays
+    (:func:`brdf_fit.fitting._lockstep.batched_normal_equations`): as many whatever C is.
+    """
+
+    #: the weighted loss residuals (N, C)
+    r: jax.Array
+    #: d r / d(m, n[, k]), (S, N, C) with S = 2 (3 for a conductor)
+    shared: jax.Array
+    #: d r_c / d kd_c and d r_c / d ks_c, (N, C) each
+    kd: jax.Array
+    ks: jax.Array
+
+
+def compact_jacobian_theta(spec: ModelSpec, theta: jax.Array, data: ProblemData) -> CompactJacobian:
+    """The residuals and their Jacobian in the constrained ``theta``, in closed form
+    (:class:`CompactJacobian`; the derivatives of the module docstring)."""
     geom = data.geom
-    c = spec.n_channels
     m, n, kd, ks = spec.split(theta)
     k = spec.k_of(theta)
     f_term, df_dn = jax.jvp(lambda eta: spec.fresnel_term(eta, geom.o_dot_h, k), (n,), (jnp.ones_like(n),))
@@ -70,17 +93,35 @@ def residuals_and_jacobian_theta(
     r, dr_df = jax.jvp(loss, (f,), (jnp.ones_like(f),))  # the losses are elementwise in f
     df_dm = (f_term * dd_dm * geom.g_factor)[:, None] * ks
     df_dn_all = (df_dn * d * geom.g_factor)[:, None] * ks + da_dn[:, None] * kd
-    eye = jnp.eye(c, dtype=f.dtype)
-    jac_kd = (dr_df * a[:, None])[:, :, None] * eye  # (N, C, C): channel c moves only residual c
-    jac_ks = (dr_df * b[:, None])[:, :, None] * eye
-    columns = [(dr_df * df_dm)[:, :, None], (dr_df * df_dn_all)[:, :, None], jac_kd, jac_ks]
+    shared = [dr_df * df_dm, dr_df * df_dn_all]
     if spec.conductor:
         df_dk = jax.jvp(lambda kk: spec.fresnel_term(n, geom.o_dot_h, kk), (k,), (jnp.ones_like(k),))[1]
         da_dk = diffuse_basis_derivative(df_dk, geom.valid, spec.coated)
-        df_dk_all = (df_dk * d * geom.g_factor)[:, None] * ks + da_dk[:, None] * kd
-        columns.append((dr_df * df_dk_all)[:, :, None])
+        shared.append(dr_df * ((df_dk * d * geom.g_factor)[:, None] * ks + da_dk[:, None] * kd))
+    return CompactJacobian(r=r, shared=jnp.stack(shared), kd=dr_df * a[:, None], ks=dr_df * b[:, None])
+
+
+def residuals_and_jacobian_theta(
+    spec: ModelSpec, theta: jax.Array, data: ProblemData
+) -> tuple[jax.Array, jax.Array]:
+    """``(r (M,), d r / d theta (M, P))`` at the constrained ``theta``, in closed form: the
+    Jacobian in every parameter, held or not (what ``jax.jacfwd`` of
+    :func:`~brdf_fit.fitting.residuals_theta` gives, at a fifth of its cost), the dense form of
+    :func:`compact_jacobian_theta`."""
+    cj = compact_jacobian_theta(spec, theta, data)
+    c = spec.n_channels
+    eye = jnp.eye(c, dtype=cj.r.dtype)
+    jac_kd = cj.kd[:, :, None] * eye  # (N, C, C): channel c moves only residual c
+    jac_ks = cj.ks[:, :, None] * eye
+    columns = [
+        cj.shared[0][:, :, None],
+        cj.shared[1][:, :, None],
+        jac_kd,
+        jac_ks,
+        *(x[:, :, None] for x in cj.shared[2:]),
+    ]
     jac_theta = jnp.concatenate(columns, axis=2)
-    return r.reshape(-1), jac_theta.reshape(-1, theta.shape[-1])
+    return cj.r.reshape(-1), jac_theta.reshape(-1, theta.shape[-1])
 
 
 def _residuals_u(spec: ModelSpec, u: jax.Array, data: ProblemData) -> jax.Array:

@@ -208,8 +208,17 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags) -> _State:
         del fn, options, f_struct, aux_struct, tags
-        cost, a, g = self.normal(y, args)
+        return self.start(y, *self.normal(y, args))
+
+    def start(self, y: jax.Array, cost: jax.Array, a: jax.Array, g: jax.Array) -> _State:
+        """The state at ``y`` given ``(cost, A, g)`` there (:meth:`init` without the evaluation).
+
+        A start that already passes the ``gtol`` test (a zero gradient; MINPACK's ``lmder`` tests
+        it before the first step, ``info = 4``) stops there: every step from it predicts no
+        reduction and would be rejected until the damping overflows, a false "stagnation".
+        """
         finite = jnp.isfinite(cost) & jnp.all(jnp.isfinite(a)) & jnp.all(jnp.isfinite(g))
+        _, _, g_conv, near = self._tests(a, g, cost, y)
         return _State(
             cost=cost,
             a=a,
@@ -218,8 +227,8 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
             mu=jnp.asarray(MU_START, y.dtype),
             nu=jnp.asarray(2.0, y.dtype),
             num_steps=jnp.array(0),
-            near=jnp.array(False),
-            terminate=~finite,
+            near=finite & near,
+            terminate=~finite | g_conv,
             result=optx.RESULTS.where(finite, optx.RESULTS.successful, optx.RESULTS.nonfinite),
         )
 
@@ -278,6 +287,17 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
 
     def step(self, fn, y, args, options, state: _State, tags):
         del fn, options, tags
+        delta, ok = self.propose(y, state)
+        cost, a, g = self.normal(y + delta, args)
+        return self.update(y, state, delta, ok, cost, a, g)
+
+    def propose(self, y: jax.Array, state: _State) -> tuple[jax.Array, jax.Array]:
+        """``(delta, ok)``: the damped step from ``y`` (``ok``: its system was positive definite).
+
+        :meth:`step` is ``propose``, the normal equations at ``y + delta``, then :meth:`update`;
+        the lockstep batch solver (:mod:`brdf_fit.fitting._lockstep`) calls the two halves around
+        normal equations of its own, accumulated for a whole batch at once.
+        """
         p = y.shape[-1]
         # held parameters have zero columns; those heading for a bound stay where they are
         active = (state.scale > 0) & ~self._at_bound(state.a, state.g, state.cost)
@@ -293,9 +313,21 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         # (a lobe no sample sees, n -> inf) the damped step would otherwise leap to a far
         # plateau it never returns from. The scaled step keeps its direction, so it still descends.
         big = jnp.max(jnp.abs(delta))
-        delta = delta * jnp.minimum(1.0, MAX_STEP / jnp.where(big > 0, big, 1.0))
+        return delta * jnp.minimum(1.0, MAX_STEP / jnp.where(big > 0, big, 1.0)), ok
+
+    def update(
+        self,
+        y: jax.Array,
+        state: _State,
+        delta: jax.Array,
+        ok: jax.Array,
+        cost: jax.Array,
+        a: jax.Array,
+        g: jax.Array,
+    ) -> tuple[jax.Array, _State, None]:
+        """Accept or reject the step ``delta`` (from :meth:`propose`) given ``(cost, A, g)`` at
+        ``y + delta``: the gain ratio, Nielsen's damping update and the convergence tests."""
         y_new = y + delta
-        cost, a, g = self.normal(y_new, args)
         finite = ok & jnp.isfinite(cost) & jnp.all(jnp.isfinite(a)) & jnp.all(jnp.isfinite(g))
         # predicted reduction of the Gauss-Newton model: -delta.g - delta.A.delta / 2
         predicted = -(delta @ state.g) - 0.5 * (delta @ (state.a @ delta))

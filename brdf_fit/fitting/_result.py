@@ -9,7 +9,7 @@ parameters for inspection, but ``to_dict`` and the CLI carry the status and mess
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -398,7 +398,8 @@ class BatchFitResult:
     metrics: dict[str, np.ndarray]
     status: tuple[str, ...]
     messages: tuple[str, ...]
-    warnings: tuple[tuple[FitWarning, ...], ...]
+    #: per table, made when first read (a sequence like a tuple)
+    warnings: Sequence[tuple[FitWarning, ...]]
     steps: np.ndarray
     free: np.ndarray
     residuals: np.ndarray

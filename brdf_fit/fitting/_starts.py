@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from brdf_fit.fitting._problem import ModelSpec, ProblemData
+from brdf_fit.fitting._problem import Geometry, ModelSpec, ProblemData
 from brdf_fit.physics import beckmann_ndf_tan2, diffuse_basis
 
 __all__ = [
@@ -51,6 +51,7 @@ __all__ = [
     "N_LIMIT_COLUMN",
     "default_n_grid",
     "grid_scan",
+    "grid_scan_shared",
     "nnls2",
     "select_starts",
     "select_starts_jax",
@@ -179,24 +180,9 @@ def grid_scan(
     For a conductor ``n_grid`` is (Nn, 2), (n, k) pairs (module docstring); a held n or k replaces
     its column.
     """
-    c = spec.n_channels
-    free = data.free
-    geom = data.geom
-    ks_slice = slice(2 + c, 2 + 2 * c)
-    kd_free, ks_free = free[2 : 2 + c], free[ks_slice]
-    kd0, ks0 = data.theta_fixed[2 : 2 + c], data.theta_fixed[ks_slice]
-    m_grid = jnp.where(free[0], m_grid, data.theta_fixed[0])
-    if spec.conductor:
-        nk_free, nk_fixed = free[jnp.array([1, 2 + 2 * c])], data.theta_fixed[jnp.array([1, 2 + 2 * c])]
-        n_grid = jnp.where(nk_free, n_grid, nk_fixed)  # (Nn, 2)
-        f_n = jax.vmap(lambda nk: spec.fresnel_term(nk[0], geom.o_dot_h, nk[1]))(n_grid)  # (Nn, N)
-    else:
-        n_grid = jnp.where(free[1], n_grid, data.theta_fixed[1])
-        f_n = jax.vmap(lambda n: spec.fresnel_term(n, geom.o_dot_h))(n_grid)  # (Nn, N)
-    a_n = diffuse_basis(f_n, geom.valid, spec.coated)  # (Nn, N)
-    d_m = jax.vmap(lambda m: beckmann_ndf_tan2(geom.tan2_h, geom.cos2_h, m))(m_grid)  # (Nm, N)
+    m_grid, n_grid, f_n, a_n, d_m = _grid_axes(spec, data.geom, data.free, data.theta_fixed, m_grid, n_grid)
     w2 = w_lin * w_lin  # (N, C)
-    g = geom.g_factor[:, None]
+    g = data.geom.g_factor[:, None]
     y = data.y
     s_aa = jnp.einsum("ni,ic->nc", a_n * a_n, w2)[None]
     s_ay = jnp.einsum("ni,ic->nc", a_n, w2 * y)[None]
@@ -204,16 +190,88 @@ def grid_scan(
     s_bb = jnp.einsum("ni,mi,ic->mnc", f_n * f_n, d_m * d_m, w2 * g * g)
     s_by = jnp.einsum("ni,mi,ic->mnc", f_n, d_m, w2 * g * y)
     s_yy = jnp.sum(w2 * y * y, axis=0)
-    kd, ks, q = nnls2_from_sums(s_aa, s_ab, s_bb, s_ay, s_by, kd_free, ks_free, kd0, ks0)
-    cost = 0.5 * jnp.sum(q + s_yy, axis=-1)  # (Nm, Nn)
-    nm, nn = cost.shape
-    mm = jnp.broadcast_to(m_grid[:, None, None], (nm, nn, 1))
+    sums = (s_aa, s_ab, s_bb, s_ay, s_by, s_yy)
+    return _grid_points(spec, sums, data.free, data.theta_fixed, m_grid, n_grid)
+
+
+def grid_scan_shared(
+    spec: ModelSpec,
+    geom: Geometry,
+    y: jax.Array,
+    w_lin: jax.Array,
+    free: jax.Array,
+    theta_fixed: jax.Array,
+    m_grid: jax.Array,
+    n_grid: jax.Array,
+) -> tuple[jax.Array, jax.Array]:
+    """:func:`grid_scan` of B tables at one geometry: ``cost (B, Nm, Nn), theta (B, Nm, Nn, P)``.
+
+    ``y`` is (B, N, C), ``w_lin`` (B, N, C), or (1, N, C) when every table has the same weights
+    (the ``l2`` and ``cosine_l2`` losses of tables of equal weights): the sums that do not involve
+    ``y`` are then computed once. The held parameters ``free, theta_fixed`` (P,) are the batch's.
+    The factors of the grid (F per n, D per m, the geometry per sample) are the same for every
+    table, so each weighted sum over the samples is one matrix product of the (Nm Nn, N) grid
+    factors with the (N, B C) weighted data: a GEMM, where :func:`grid_scan` under ``vmap``
+    would make B small products (measured: 1.5 s for 16,384 tables of 64 samples against tens of
+    milliseconds). The same sums as :func:`grid_scan`, up to the order of summation.
+    """
+    m_grid, n_grid, f_n, a_n, d_m = _grid_axes(spec, geom, free, theta_fixed, m_grid, n_grid)
+    nm, nn = d_m.shape[0], f_n.shape[0]
+    w2 = w_lin * w_lin  # (B, N, C)
+    g = geom.g_factor[None, :, None]
+
+    def per_n(k, v):  # (Nn, N) @ (N, B C) -> (B, 1, Nn, C)
+        return jnp.einsum("ni,bic->bnc", k, v)[:, None]
+
+    def per_mn(k_n, k_m, v):  # (Nm Nn, N) @ (N, B C) -> (B, Nm, Nn, C)
+        k = (k_m[:, None, :] * k_n[None, :, :]).reshape(nm * nn, -1)
+        return jnp.einsum("ki,bic->bkc", k, v).reshape(v.shape[0], nm, nn, v.shape[-1])
+
+    sums = (
+        per_n(a_n * a_n, w2),
+        per_mn(a_n * f_n, d_m, w2 * g),
+        per_mn(f_n * f_n, d_m * d_m, w2 * g * g),
+        per_n(a_n, w2 * y),
+        per_mn(f_n, d_m, w2 * g * y),
+        jnp.sum(w2 * y * y, axis=1)[:, None, None, :],
+    )
+    return _grid_points(spec, sums, free, theta_fixed, m_grid, n_grid)
+
+
+def _grid_axes(spec: ModelSpec, geom: Geometry, free, theta_fixed, m_grid, n_grid):
+    """The grid's axes with held m or n (or k) in place, and its factors at the samples:
+    ``(m_grid, n_grid, F (Nn, N), diffuse basis (Nn, N), D (Nm, N))``."""
+    c = spec.n_channels
+    m_grid = jnp.where(free[0], m_grid, theta_fixed[0])
     if spec.conductor:
-        nn_ = jnp.broadcast_to(n_grid[None, :, :1], (nm, nn, 1))
-        kk = jnp.broadcast_to(n_grid[None, :, 1:], (nm, nn, 1))
+        nk = jnp.array([1, 2 + 2 * c])
+        n_grid = jnp.where(free[nk], n_grid, theta_fixed[nk])  # (Nn, 2)
+        f_n = jax.vmap(lambda v: spec.fresnel_term(v[0], geom.o_dot_h, v[1]))(n_grid)  # (Nn, N)
+    else:
+        n_grid = jnp.where(free[1], n_grid, theta_fixed[1])
+        f_n = jax.vmap(lambda n: spec.fresnel_term(n, geom.o_dot_h))(n_grid)  # (Nn, N)
+    a_n = diffuse_basis(f_n, geom.valid, spec.coated)  # (Nn, N)
+    d_m = jax.vmap(lambda m: beckmann_ndf_tan2(geom.tan2_h, geom.cos2_h, m))(m_grid)  # (Nm, N)
+    return m_grid, n_grid, f_n, a_n, d_m
+
+
+def _grid_points(spec: ModelSpec, sums, free, theta_fixed, m_grid, n_grid):
+    """``(cost (..., Nm, Nn), theta (..., Nm, Nn, P))`` of the grid from its weighted sums
+    ``(s_aa, s_ab, s_bb, s_ay, s_by, s_yy)`` (shapes broadcasting to (..., Nm, Nn, C))."""
+    c = spec.n_channels
+    ks_slice = slice(2 + c, 2 + 2 * c)
+    s_aa, s_ab, s_bb, s_ay, s_by, s_yy = sums
+    held = (free[2 : 2 + c], free[ks_slice], theta_fixed[2 : 2 + c], theta_fixed[ks_slice])
+    kd, ks, q = nnls2_from_sums(s_aa, s_ab, s_bb, s_ay, s_by, *held)
+    cost = 0.5 * jnp.sum(q + s_yy, axis=-1)  # (..., Nm, Nn)
+    shape = (*cost.shape, 1)
+    mm = jnp.broadcast_to(m_grid[:, None, None], shape)
+    if spec.conductor:
+        nn_ = jnp.broadcast_to(n_grid[None, :, :1], shape)
+        kk = jnp.broadcast_to(n_grid[None, :, 1:], shape)
         theta = jnp.concatenate([mm, nn_, kd, ks, kk], axis=-1)
     else:
-        nn_ = jnp.broadcast_to(n_grid[None, :, None], (nm, nn, 1))
+        nn_ = jnp.broadcast_to(n_grid[None, :, None], shape)
         theta = jnp.concatenate([mm, nn_, kd, ks], axis=-1)
     return jnp.where(jnp.isfinite(cost), cost, jnp.inf), theta
 
@@ -233,12 +291,24 @@ def select_starts_jax(cost: jax.Array, k: int) -> jax.Array:
     """:func:`select_starts` inside jit: flat indices of the ``k`` starts, in the same order.
 
     (It does not skip starts with equal parameters, which :func:`brdf_fit.fit` does when m or n
-    is held.)
+    is held.) The order is that of a sort by (not a local minimum, cost, position), taken as
+    ``k`` passes of ``argmin``: under ``vmap`` over many tables a sort of each table's grid costs
+    more than the rest of the start (XLA's CPU sort: 0.95 s for 16,384 grids of 306 points).
     """
     flat = cost.reshape(-1)
-    is_min = _local_minima(cost, jnp).reshape(-1)
-    order = jnp.lexsort((jnp.arange(flat.size), jnp.where(jnp.isfinite(flat), flat, jnp.inf), ~is_min))
-    return order[:k]
+    key = jnp.where(jnp.isfinite(flat), flat, jnp.inf)
+    group = jnp.where(_local_minima(cost, jnp).reshape(-1), 0, 1)
+    position = jnp.arange(flat.size)
+    taken = jnp.zeros(flat.size, bool)
+    chosen = []
+    for _ in range(min(k, flat.size)):
+        first_group = jnp.min(jnp.where(taken, 2, group))
+        candidate = ~taken & (group == first_group)
+        least = jnp.min(jnp.where(candidate, key, jnp.inf))
+        pick = jnp.min(jnp.where(candidate & (key == least), position, flat.size))
+        chosen.append(pick)
+        taken = taken | (position == pick)
+    return jnp.stack(chosen)
 
 
 def select_starts(cost: np.ndarray, k: int) -> list[tuple[int, int]]:

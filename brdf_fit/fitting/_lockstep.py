@@ -1,0 +1,525 @@
+"""A batch of tables as one block-diagonal least-squares problem, solved in lockstep.
+
+:func:`brdf_fit.fit_batch` of many small tables at one geometry (the texels of a captured material,
+a library measured on one instrument) is B independent problems whose unknown, stacked, is a
+(B, P) block with a block-diagonal normal matrix. :func:`fit_tables` solves it with the default
+solver's Levenberg-Marquardt (:class:`~brdf_fit.fitting._lm.FusedLevenbergMarquardt`: the same
+damping, acceptance and MINPACK tests, per table) advancing every unfinished table together:
+
+- one pass over the samples of all rows gives each row's normal equations ``(cost, A, g)``
+  (:func:`batched_normal_equations`): the closed-form Jacobian fused into one reduction over the
+  samples with the P (P + 3) / 2 sums as its outputs, never stored as a (B, M, P) array;
+- the geometry (half vectors, G, the cosines) is computed once for the batch;
+- each row keeps its own damping, acceptance and termination, and the rows advance in segments of
+  :data:`SEGMENT_STEPS` steps; between segments the rows that have stopped leave the work, and the
+  rest are packed into full chunks of one compiled shape (a table that needs many steps costs its
+  own steps only, not a whole chunk's: no ``vmap`` of a ``while_loop`` waiting for its slowest
+  member);
+- the damped P x P systems are solved by the elementwise Cholesky of
+  :func:`~brdf_fit.fitting._lm.solve_spd`, vector operations over the rows (no per-table LAPACK
+  call in the loop).
+
+A row's iterates depend on its own data only: permuting the tables permutes the answers, and a
+hopeless table (all zeros, NaN rows, a lobe no sample sees) ends with its own status and leaves
+the others unchanged (``tests/test_lockstep.py``).
+
+The pipeline around the solve is :mod:`brdf_fit.fitting._engine`'s, step for step: the automatic
+start on the init grid (for all tables in matrix products, :func:`brdf_fit.fitting._starts.grid_scan_shared`),
+the best of the starts, the active set of ``kd, ks >= 0`` re-solved for the tables whose bounds
+changed, and the answer with its covariance (:func:`brdf_fit.fitting._engine.answer`).
+
+References
+----------
+- Moré, J. J. 1978. "The Levenberg-Marquardt algorithm: implementation and theory". Lecture
+  Notes in Mathematics 630, 105-116.
+- Agarwal, S., Mierle, K. et al. Ceres Solver, "Solving Non-linear Least Squares"
+  (http://ceres-solver.org/nnls_solving.html): the block structure of independent residual
+  blocks, which a dense solver of each block exploits.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from brdf_fit.fitting import _engine as engine
+from brdf_fit.fitting._jacobian import compact_jacobian_theta, residuals_and_jacobian_theta
+from brdf_fit.fitting._lm import _State, fused_lm
+from brdf_fit.fitting._losses import linear_weights
+from brdf_fit.fitting._parameters import to_constrained, to_unconstrained
+from brdf_fit.fitting._problem import Geometry, ModelSpec, ProblemData, geometry_terms, theta_of
+from brdf_fit.fitting._solvers import NONFINITE, _result_code
+from brdf_fit.fitting._starts import grid_scan_shared, select_starts_jax
+
+__all__ = ["SEGMENT_STEPS", "batched_normal_equations", "fit_tables", "solve_rows"]
+
+#: Steps every unfinished row takes between two compactions of the work.
+SEGMENT_STEPS = 4
+#: Values (rows x samples x channels) per compiled call of the solver, at most.
+CHUNK_VALUES = 2**17
+#: Grid points (tables x the init grid's points) per compiled call of the automatic start.
+GRID_POINTS = 2**16
+
+
+def batched_normal_equations(
+    spec: ModelSpec,
+    u: jax.Array,
+    geom: Geometry,
+    y: jax.Array,
+    sqrt_w: jax.Array,
+    free: jax.Array,
+    fixed: jax.Array,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(cost (R,), A (R, P, P), g (R, P))`` of R rows at one geometry: ``1/2 r^T r``, ``J^T J``
+    and ``J^T r`` in the unconstrained ``u`` of each row, from the closed-form Jacobian.
+
+    ``u, free, fixed`` are (R, P), ``y, sqrt_w`` (R, N, C). The Jacobian in theta is taken in its
+    compact form (:func:`brdf_fit.fitting._jacobian.compact_jacobian_theta`: a kd or ks column
+    touches one channel), so that the normal equations are S (S + 5) / 2 + 4 sums over the
+    samples of (N, C) products (S = 2 shared parameters m, n; 3 with a conductor's k) whatever the
+    number of channels: one variadic reduction, into which XLA fuses the model and its Jacobian.
+    (Written as ``J^T J`` of the dense Jacobian, a batch of small matrix products, the same sums
+    take two to three times as long on CPU: 16,384 rows of 64 samples, 23 against 50 ms.) The
+    chain rule to ``u`` scales the sums: ``A_u = D A_theta D``, ``g_u = D g_theta`` with
+    ``D = d theta / d u`` (0 on held parameters).
+    """
+    c = spec.n_channels
+    p = spec.size
+
+    def one(u1, y1, w1, f1, x1):
+        data = ProblemData(geom=geom, y=y1, sqrt_w=w1, free=f1, theta_fixed=x1)
+        theta = theta_of(u1, data, spec.n_lower)
+        offset = jnp.arange(p) == 1
+        return compact_jacobian_theta(spec, theta, data), jnp.where(f1, theta - offset * spec.n_lower, 0.0)
+
+    cj, d = jax.vmap(one)(u, y, sqrt_w, free, fixed)  # fields (R, [S,] N, C); d (R, P)
+    n_shared = cj.shared.shape[1]
+    shared = [cj.shared[:, i] for i in range(n_shared)]
+    pairs = [(i, k) for i in range(n_shared) for k in range(i, n_shared)]
+    terms = [shared[i] * shared[k] for i, k in pairs]
+    terms += [x * cj.kd for x in shared] + [x * cj.ks for x in shared]
+    terms += [cj.kd * cj.kd, cj.kd * cj.ks, cj.ks * cj.ks]
+    terms += [x * cj.r for x in shared] + [cj.kd * cj.r, cj.ks * cj.r, cj.r * cj.r]
+    sums = iter(_sum_over_samples(terms))  # each (R, C)
+    idx = [0, 1, p - 1][:n_shared]  # m, n, a conductor's k last
+    kd_idx, ks_idx = np.arange(2, 2 + c), np.arange(2 + c, 2 + 2 * c)
+    a = jnp.zeros((u.shape[0], p, p), u.dtype)
+    for i, k in pairs:
+        v = jnp.sum(next(sums), axis=-1)
+        a = a.at[:, idx[i], idx[k]].set(v).at[:, idx[k], idx[i]].set(v)
+    for cols in (kd_idx, ks_idx):
+        for i in range(n_shared):
+            v = next(sums)
+            a = a.at[:, idx[i], cols].set(v).at[:, cols, idx[i]].set(v)
+    a = a.at[:, kd_idx, kd_idx].set(next(sums))
+    v = next(sums)
+    a = a.at[:, kd_idx, ks_idx].set(v).at[:, ks_idx, kd_idx].set(v)
+    a = a.at[:, ks_idx, ks_idx].set(next(sums))
+    g = jnp.zeros((u.shape[0], p), u.dtype)
+    for i in range(n_shared):
+        g = g.at[:, idx[i]].set(jnp.sum(next(sums), axis=-1))
+    g = g.at[:, kd_idx].set(next(sums)).at[:, ks_idx].set(next(sums))
+    cost = 0.5 * jnp.sum(next(sums), axis=-1)
+    return cost, a * d[:, :, None] * d[:, None, :], g * d
+
+
+def _sum_over_samples(terms: list[jax.Array]) -> tuple[jax.Array, ...]:
+    """The sums over axis 1 of arrays (R, M), as one reduction with a tuple of outputs."""
+    zeros = tuple(jnp.zeros((), t.dtype) for t in terms)
+    return jax.lax.reduce(
+        tuple(terms), zeros, lambda a, b: tuple(x + z for x, z in zip(a, b, strict=True)), (1,)
+    )
+
+
+class _Rows(NamedTuple):
+    """The arrays of R rows of the lockstep problem (leading axis R)."""
+
+    y: Any
+    sqrt_w: Any
+    free: Any
+    fixed: Any
+
+
+class _Geom(NamedTuple):
+    """:class:`~brdf_fit.fitting._problem.Geometry` as a NamedTuple: the programs' arguments and
+    results are NamedTuples and arrays, whose tree structure survives the pickle of
+    :mod:`brdf_fit.fitting._program_cache` (an ``eqx.Module``'s does not)."""
+
+    cos_i: Any
+    tan2_h: Any
+    cos2_h: Any
+    o_dot_h: Any
+    g_factor: Any
+    valid: Any
+
+
+def _geometry_of(g: _Geom) -> Geometry:
+    return Geometry(**g._asdict())
+
+
+class _Carry(NamedTuple):
+    """The solver's state of each row between segments, less its result (returned as a code):
+    the fields of :class:`brdf_fit.fitting._lm._State` but ``result``."""
+
+    cost: Any
+    a: Any
+    g: Any
+    scale: Any
+    mu: Any
+    nu: Any
+    num_steps: Any
+    near: Any
+    terminate: Any
+
+
+def _carry_of(st) -> _Carry:
+    return _Carry(*(getattr(st, f) for f in _Carry._fields))
+
+
+def _state_of(carry: _Carry):
+    # only unfinished rows enter a segment, and update() sets the result of every row it steps
+    return jax.vmap(lambda c: _State(**c._asdict(), result=optx.RESULTS.successful))(carry)
+
+
+@functools.lru_cache(maxsize=16)
+def _programs(spec: ModelSpec, rtol: float, atol: float):
+    """``(init, segment)``, jitted for ``spec`` and the tolerances (shapes: jit's cache)."""
+    solver = fused_lm(spec, rtol, atol, step_cap=None)
+
+    def normal(u, geom, rows):
+        return batched_normal_equations(
+            spec, u, _geometry_of(geom), rows.y, rows.sqrt_w, rows.free, rows.fixed
+        )
+
+    @jax.jit
+    def init(u, geom, rows):
+        st = jax.vmap(solver.start)(u, *normal(u, geom, rows))
+        return _carry_of(st), _result_code(st.result)
+
+    @jax.jit
+    def segment(u, carry, geom, rows, cap, steps):
+        capped = eqx.tree_at(lambda s: s.step_cap, solver, cap)
+
+        def one_step(_, c):
+            u, st = c
+            delta, ok = jax.vmap(capped.propose)(u, st)
+            cost, a, g = normal(u + delta, geom, rows)
+            u_new, st_new, _ = jax.vmap(capped.update)(u, st, delta, ok, cost, a, g)
+            done = st.terminate  # a row that has stopped stays as it is
+            keep = lambda old, new: jnp.where(  # noqa: E731
+                jnp.reshape(done, done.shape + (1,) * (new.ndim - 1)), old, new
+            )
+            return jax.tree_util.tree_map(keep, u, u_new), jax.tree_util.tree_map(keep, st, st_new)
+
+        u, st = jax.lax.fori_loop(0, steps, one_step, (u, _state_of(carry)))
+        return u, _carry_of(st), _result_code(st.result)
+
+    key = f"{_spec_key(spec)}|{rtol!r}|{atol!r}"
+    return _cached("lockstep-init", key, init), _cached("lockstep-segment", key, segment)
+
+
+def _spec_key(spec: ModelSpec) -> str:
+    return f"{spec.n_channels}|{spec.variant}"
+
+
+def _cached(name: str, static: str, program):
+    """``program`` through :mod:`brdf_fit.fitting._program_cache` when it is on (the CLI: a new
+    process loads the compiled program instead of tracing and compiling it), else as it is;
+    ``static`` names everything the program closes over."""
+
+    def call(*args):
+        from brdf_fit.fitting import _program_cache as program_cache
+
+        if program_cache.enabled():
+            return program_cache.call(name, static, program, *args)
+        return program(*args)
+
+    return call
+
+
+#: Rows per compiled call when few are left (the other size is the full chunk): a pass over
+#: them costs a few of these small calls instead of a padded full chunk, and each runs
+#: :data:`SMALL_STEPS` steps (the rows left are the slow ones; a call costs more than their steps).
+SMALL_CHUNK = 64
+SMALL_STEPS = 4 * SEGMENT_STEPS
+#: Tables per call of the start, active-set and answer programs when few are left (one table's
+#: fit() among them).
+SMALL_TABLES = 8
+
+
+def _plan(rows: np.ndarray, chunk: int, small: int = SMALL_CHUNK) -> list[tuple[np.ndarray, int]]:
+    """``rows`` cut into ``(indices, size)`` calls of two compiled sizes: full chunks while many
+    rows are left, chunks of ``small`` for the last few (one compilation per size, whatever the
+    number of rows; a row's answer does not depend on the size of the batch it came in)."""
+    out = []
+    k = 0
+    while k < rows.size:
+        left = rows.size - k
+        size = chunk if left > max(chunk // 8, small) else min(small, chunk)
+        out.append((rows[k : k + size], size))
+        k += size
+    return out
+
+
+def solve_rows(
+    spec: ModelSpec,
+    geom: Geometry,
+    u0: np.ndarray,
+    rows: dict[str, np.ndarray],
+    rtol: float,
+    atol: float,
+    max_steps: int,
+    chunk: int | None = None,
+    devices: list | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Solve R independent rows from ``u0`` (R, P) in lockstep: ``(u, code, steps, cost)``.
+
+    ``rows``: ``y, sqrt_w`` (R, N, C), ``free, fixed`` (R, P), NumPy. The rows advance
+    :data:`SEGMENT_STEPS` steps at a time in chunks of ``chunk`` rows (default: at most
+    :data:`CHUNK_VALUES` values); after each segment the rows that have stopped drop out and the
+    rest are packed into full chunks again (copies of the last row fill a chunk, dropped). The
+    chunks of a pass go round the ``devices`` (default: the default device), all dispatched
+    before any is read.
+    """
+    r_count = u0.shape[0]
+    n_values = rows["y"].shape[1] * rows["y"].shape[2]
+    chunk = max(SMALL_CHUNK, CHUNK_VALUES // n_values) if chunk is None else max(1, int(chunk))
+    devices = [jax.devices()[0]] if not devices else list(devices)
+    init, segment = _programs(spec, float(rtol), float(atol))
+    cap = np.asarray(max_steps, np.int32)
+    u = np.array(u0)
+    state = code = None
+
+    def run(fn, idx, size, d, *state_in):
+        sel = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
+        data = _Rows(**{k: v[sel] for k, v in rows.items()})
+        args = (u[sel], *(jax.tree_util.tree_map(lambda v: v[sel], x) for x in state_in), data)
+        if len(devices) > 1:  # one device: NumPy arguments go to jit as they are (its fast path)
+            args = jax.device_put(args, d)
+        return fn(args[0], *args[1:-1], jax.device_put(geom, d) if len(devices) > 1 else geom, args[-1], size)
+
+    def finish(calls):
+        nonlocal state, code
+        for (idx, _), out in calls:
+            out = jax.tree_util.tree_map(np.asarray, out)
+            if state is None:  # the first init: the arrays of every row, filled below
+                state = jax.tree_util.tree_map(lambda v: np.zeros((r_count, *v.shape[1:]), v.dtype), out[-2])
+                code = np.zeros(r_count, np.int32)
+            if len(out) == 3:
+                u[idx] = out[0][: idx.size]
+            _scatter(state, out[-2], idx)
+            code[idx] = out[-1][: idx.size]
+
+    plan = _plan(np.arange(r_count), chunk)
+    finish(
+        [
+            (c, run(lambda u_in, g, data, _: init(u_in, g, data), *c, devices[k % len(devices)]))
+            for k, c in enumerate(plan)
+        ]
+    )
+    pending = np.flatnonzero(~state.terminate & (state.num_steps < max_steps))
+
+    def step(u_in, st, g, data, size):
+        return segment(u_in, st, g, data, cap, np.int32(SEGMENT_STEPS if size == chunk else SMALL_STEPS))
+
+    while pending.size:
+        plan = _plan(pending, chunk)
+        calls = [(c, run(step, *c, devices[k % len(devices)], state)) for k, c in enumerate(plan)]
+        finish(calls)
+        pending = pending[~state.terminate[pending] & (state.num_steps[pending] < max_steps)]
+    finite = np.all(np.isfinite(u), axis=1) & np.isfinite(state.cost)
+    code = np.where(finite, code, int(NONFINITE))
+    return u, code.astype(np.int32), state.num_steps.astype(np.int32), state.cost
+
+
+def _scatter(state: Any, new: Any, idx: np.ndarray) -> None:
+    """Write the first ``idx.size`` rows of the chunk's ``new`` state into rows ``idx`` of ``state``."""
+    for mine, theirs in zip(jax.tree_util.tree_leaves(state), jax.tree_util.tree_leaves(new), strict=True):
+        mine[idx] = np.asarray(theirs)[: idx.size]
+
+
+def fit_tables(
+    cfg: engine.EngineConfig,
+    wi: np.ndarray,
+    wo: np.ndarray,
+    y: np.ndarray,
+    w: np.ndarray,
+    free_user: np.ndarray,
+    fixed_vals: np.ndarray,
+    m_grid: np.ndarray,
+    n_grid: np.ndarray,
+    robust: bool,
+    theta_init: np.ndarray | None = None,
+    devices: list | None = None,
+    step_cap: int | None = None,
+) -> engine.TableFit:
+    """:func:`brdf_fit.fitting._engine.fit_table` of B tables ``y, w`` (B, N, C) at one geometry,
+    solved in lockstep (module docstring); NumPy arrays with a leading axis B.
+
+    ``theta_init`` (B, K, P): the starts when not ``cfg.grid``; ``devices``: those the solver's
+    chunks go round (:func:`solve_rows`); ``step_cap``: steps per solve, at most ``cfg.max_steps``.
+    """
+    spec, p = cfg.spec, cfg.spec.size
+    dtype = np.dtype(y.dtype)
+    b, _, _c = y.shape
+    geom = _geometry(jnp.asarray(wi, dtype), jnp.asarray(wo, dtype))
+    sqrt_w = np.sqrt(w)
+    free_user = np.asarray(free_user, bool)
+    fixed_vals = np.asarray(fixed_vals, dtype)
+    if cfg.grid:
+        theta0, real = _grid_starts(cfg, geom, y, sqrt_w, free_user, fixed_vals, m_grid, n_grid)
+    else:
+        theta0 = np.where(free_user, np.asarray(theta_init, dtype), fixed_vals)
+        real = np.ones(theta0.shape[:2], bool)
+    k = theta0.shape[1]
+    # a kd or ks that the closed-form solve put at 0 starts held at the bound (as in the engine)
+    free0 = free_user[None, None, :] & ~((theta0 == 0) & (np.arange(p) >= 2))
+    table_of = np.repeat(np.arange(b), k)
+    max_steps = cfg.max_steps if step_cap is None else min(int(step_cap), cfg.max_steps)
+
+    def solve(theta, free, tables):
+        fixed = np.where(free, 0.0, theta).astype(dtype)
+        u0 = to_unconstrained(theta, free, lower=spec.n_lower)
+        rows = {"y": y[tables], "sqrt_w": sqrt_w[tables], "free": free, "fixed": fixed}
+        u, code, steps, cost = solve_rows(
+            spec, geom, u0, rows, cfg.rtol, cfg.atol, max_steps, devices=devices
+        )
+        return to_constrained(u, free, fixed, lower=spec.n_lower), code, steps, cost
+
+    th, code_k, steps_k, cost_k = solve(theta0.reshape(-1, p), free0.reshape(-1, p), table_of)
+    th, code_k, steps_k, cost_k = (v.reshape(b, k, *v.shape[1:]) for v in (th, code_k, steps_k, cost_k))
+    best = np.asarray(_best_starts(jnp.asarray(code_k), jnp.asarray(cost_k), jnp.asarray(real)))
+    pick = np.arange(b), best
+    theta, free, code = th[pick], free0[pick], code_k[pick]
+    steps = np.sum(np.where(real, steps_k, 0), axis=1).astype(np.int32)
+    rounds = np.zeros(b, np.int32)
+    log = engine.StartLog(
+        theta0=theta0, theta=th, cost=np.where(np.isfinite(cost_k), cost_k, np.inf), code=code_k, real=real
+    )
+    # the active set (as the engine's rounds): hold or release the bounds at each table's answer
+    # and re-solve the tables whose bounds changed, up to cfg.rounds times
+    rows_all = (y, sqrt_w)
+    going = np.ones(b, bool)
+    for i in range(cfg.rounds + 1):
+        idx = np.flatnonzero(going)
+        theta1, free1, changed = _by_tables(
+            _active_program(spec), (theta[idx], free[idx]), rows_all, idx, geom, free_user, fixed_vals
+        )
+        rounds[idx] += (i < cfg.rounds) & np.all(np.isfinite(theta[idx]), axis=1)
+        again = changed & (i < cfg.rounds)
+        going[idx] = again
+        if not again.any():
+            break
+        sel = idx[again]
+        th2, code2, steps2, _ = solve(theta1[again], free1[again], sel)
+        theta[sel], free[sel], code[sel] = th2, free1[again], code2
+        steps[sel] += steps2
+    everything = np.arange(b)
+    ans = _by_tables(
+        _answer_program(cfg), (theta, free, code), rows_all, everything, geom, free_user, fixed_vals, robust
+    )
+    return engine.TableFit(answer=ans, steps=steps, rounds=rounds, starts=log, capped=np.zeros(b, bool))
+
+
+_best_starts = _cached("lockstep-best", "", jax.jit(jax.vmap(engine.best_start)))
+
+
+def _by_tables(program, per_table, rows_all, tables, geom, free_user, fixed_vals, *extra):
+    """``program(*per_table, geom, rows, *extra)`` over the ``tables`` in chunks of one compiled
+    size (at most :data:`CHUNK_VALUES` values each); NumPy outputs in the order of ``tables``."""
+    y, sqrt_w = rows_all
+    chunk = max(SMALL_TABLES, CHUNK_VALUES // (y.shape[1] * y.shape[2]))
+    parts = []
+    for part, size in _plan(np.arange(tables.size), chunk, SMALL_TABLES):
+        sel = np.concatenate([part, np.repeat(part[-1:], size - part.size)])
+        t = tables[sel]
+        rows = _Rows(
+            y=y[t],
+            sqrt_w=sqrt_w[t],
+            free=np.broadcast_to(free_user, (size, free_user.size)),
+            fixed=np.broadcast_to(fixed_vals, (size, fixed_vals.size)),
+        )
+        out = program(*(v[sel] for v in per_table), geom, rows, *(np.asarray(e) for e in extra))
+        parts.append(jax.tree_util.tree_map(lambda v: np.asarray(v)[: part.size], out))  # noqa: B023
+    return jax.tree_util.tree_map(lambda *vs: np.concatenate(vs), *parts)
+
+
+_geometry = _cached(
+    "lockstep-geometry",
+    "",
+    jax.jit(lambda wi, wo: _Geom(**{f: getattr(geometry_terms(wi, wo), f) for f in _Geom._fields})),
+)
+
+
+def _grid_starts(cfg, geom, y, sqrt_w, free_user, fixed_vals, m_grid, n_grid):
+    """``(theta0 (B, K, P), real (B, K))``: the best ``cfg.k_starts`` grid points of each table,
+    in chunks of tables whose grids hold at most :data:`GRID_POINTS` points (a larger chunk's
+    intermediate arrays leave the cache: 16,384 tables at once take several times as long)."""
+    # the l2 losses' linear weights do not depend on the data: equal weights give equal sums
+    shared = cfg.spec.loss in ("l2", "cosine_l2") and bool(np.all(sqrt_w == sqrt_w[:1]))
+    run = _grid_program(cfg.spec, cfg.k_starts, shared)
+    b = y.shape[0]
+    chunk = max(SMALL_TABLES, GRID_POINTS // (np.size(m_grid) * len(n_grid)))
+    held = [jnp.asarray(v) for v in (free_user, fixed_vals, m_grid, n_grid)]
+    theta0, real = [], []
+    for part, size in _plan(np.arange(b), chunk, SMALL_TABLES):
+        sel = np.concatenate([part, np.repeat(part[-1:], size - part.size)])
+        t, r = run(geom, y[sel], sqrt_w[sel], *held)
+        theta0.append(np.asarray(t)[: part.size])
+        real.append(np.asarray(r)[: part.size])
+    return np.concatenate(theta0), np.concatenate(real)
+
+
+@functools.lru_cache(maxsize=16)
+def _grid_program(spec: ModelSpec, k_starts: int, shared_weights: bool):
+    @jax.jit
+    def run(geom, y, sqrt_w, free, fixed, m_grid, n_grid):
+        if shared_weights:
+            sqrt_w = sqrt_w[:1]
+        w_lin = linear_weights(spec.loss, y[: sqrt_w.shape[0]], geom.cos_i[None, :]) * sqrt_w
+        cost, theta = grid_scan_shared(spec, _geometry_of(geom), y, w_lin, free, fixed, m_grid, n_grid)
+        cost = jax.vmap(lambda cst: engine._distinct_grid(cst, free, n_grid))(cost)
+        idx = jax.vmap(lambda cst: select_starts_jax(cst, k_starts))(cost)
+        p = theta.shape[-1]
+        flat_theta = theta.reshape(theta.shape[0], -1, p)
+        theta0 = jnp.take_along_axis(flat_theta, idx[..., None], axis=1)
+        real = jnp.isfinite(jnp.take_along_axis(cost.reshape(cost.shape[0], -1), idx, axis=1))
+        return theta0, real
+
+    return _cached("lockstep-grid", f"{_spec_key(spec)}|{k_starts}|{shared_weights}", run)
+
+
+@functools.lru_cache(maxsize=16)
+def _active_program(spec: ModelSpec):
+    @jax.jit
+    def run(theta, free, geom, rows):
+        def one(t, f, y1, w1, fu, fx):
+            base = ProblemData(geom=_geometry_of(geom), y=y1, sqrt_w=w1, free=fu, theta_fixed=fx)
+            finite = jnp.all(jnp.isfinite(t))
+            r, jac = residuals_and_jacobian_theta(spec, engine._safe(t), base)
+            t1, f1, changed = engine.active_set_update(t, jac, r, f, ~fu, xp=jnp)
+            return t1, f1, changed & finite
+
+        return jax.vmap(one)(theta, free, rows.y, rows.sqrt_w, rows.free, rows.fixed)
+
+    return _cached("lockstep-active", _spec_key(spec), run)
+
+
+@functools.lru_cache(maxsize=16)
+def _answer_program(cfg: engine.EngineConfig):
+    @jax.jit
+    def run(theta, free, code, geom, rows, robust):
+        def one(t, f, cd, y1, w1, fu, fx):
+            base = ProblemData(geom=_geometry_of(geom), y=y1, sqrt_w=w1, free=fu, theta_fixed=fx)
+            return engine.answer(cfg, base, t, f, cd, robust)
+
+        return jax.vmap(one)(theta, free, code, rows.y, rows.sqrt_w, rows.free, rows.fixed)
+
+    key = f"{_spec_key(cfg.spec)}|{cfg.lapack}|{cfg.jacobian}"
+    return _cached("lockstep-answer", key, run)

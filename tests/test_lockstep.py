@@ -1,0 +1,207 @@
+"""The lockstep batch solver (brdf_fit.fitting._lockstep): a batch as one block-diagonal problem.
+
+Its parts against independent references (the dense normal equations, a sort, the per-table grid
+scan), and the properties the fast path must keep: a table's answer is its own (the same as
+fit() of it alone, whatever is beside it or in which order), a hopeless table names its own
+status, and the stock optimistix LM reaches the same costs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import brdf_fit as bf
+from brdf_fit.fitting import _batch, _lockstep
+from brdf_fit.fitting._lm import normal_equations
+from brdf_fit.fitting._problem import ModelSpec, ProblemData, geometry_terms
+from brdf_fit.fitting._starts import _local_minima, grid_scan, grid_scan_shared, select_starts_jax
+from data_loaders import synthetic
+
+jax = pytest.importorskip("jax")
+jnp = jax.numpy
+
+TRUTHS = [
+    dict(m=0.15, kd=[0.3], ks=[0.2], n=1.6),
+    dict(m=0.4, kd=[0.1], ks=[0.8], n=2.4),
+    dict(m=0.07, kd=[0.5], ks=[0.05], n=1.3),
+    dict(m=0.25, kd=[0.2], ks=[0.0], n=1.5),  # all diffuse: m, n not identified
+    dict(m=0.3, kd=[0.2], ks=[0.4], n=1.8),
+]
+
+
+@pytest.fixture(scope="module")
+def texels():
+    """Twelve per-texel tables of 64 random pairs at one geometry, 2 % log-normal noise."""
+    wi, wo = synthetic.random_pairs(64, seed=3)
+    rng = np.random.default_rng(4)
+    values = []
+    for _ in range(12):
+        p = bf.CookTorrance(
+            m=rng.uniform(0.1, 0.5), kd=[rng.uniform(0.05, 0.5)], ks=[rng.uniform(0.2, 0.9)], n=1.5
+        )
+        values.append(np.asarray(bf.evaluate(p, wi, wo)) * np.exp(0.02 * rng.standard_normal((64, 1))))
+    return wi, wo, np.stack(values)
+
+
+@pytest.mark.parametrize(
+    "fresnel, channels, loss, coated",
+    [
+        ("exact", 1, "l2", False),
+        ("exact", 3, "log", True),
+        ("conductor", 2, "log", False),
+        ("schlick", 3, "cauchy", False),
+    ],
+)
+def test_batched_normal_equations_equal_the_dense_ones(fresnel, channels, loss, coated):
+    """The compact sums (a kd or ks column touches one channel) against J^T J of the dense
+    closed-form Jacobian, row by row, with some parameters held."""
+    wi, wo = synthetic.random_pairs(50, seed=1)
+    geom = geometry_terms(jnp.asarray(wi), jnp.asarray(wo))
+    rng = np.random.default_rng(0)
+    spec = ModelSpec(channels, fresnel, coated, loss)
+    p, rows = spec.size, 5
+    u = rng.normal(-1, 0.5, (rows, p))
+    y, w = rng.random((rows, 50, channels)), rng.random((rows, 50, channels))
+    free = rng.random((rows, p)) > 0.2
+    fixed = np.abs(rng.normal(0.5, 0.1, (rows, p))) + (np.arange(p) == 1)
+    args = (jnp.asarray(y), jnp.asarray(w), jnp.asarray(free), jnp.asarray(fixed))
+    cost, a, g = _lockstep.batched_normal_equations(spec, jnp.asarray(u), geom, *args)
+    for r in range(rows):
+        data = ProblemData(
+            geom=geom, y=args[0][r], sqrt_w=args[1][r], free=args[2][r], theta_fixed=args[3][r]
+        )
+        c0, a0, g0 = normal_equations(spec, jnp.asarray(u[r]), data)
+        np.testing.assert_allclose(cost[r], c0, rtol=1e-12)
+        np.testing.assert_allclose(a[r], a0, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(a0))))
+        np.testing.assert_allclose(g[r], g0, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(g0))))
+
+
+def test_select_starts_jax_is_the_sort_by_minimum_cost_and_position():
+    """k passes of argmin against the lexicographic sort they stand for, with ties and infinities."""
+    rng = np.random.default_rng(0)
+    for t in range(200):
+        cost = rng.random((34, 9))
+        if t % 3 == 0:
+            cost = np.round(cost * 5) / 5  # many ties
+        if t % 7 == 0:
+            cost[rng.random((34, 9)) < 0.2] = np.inf
+        flat = cost.reshape(-1)
+        order = np.lexsort((np.arange(flat.size), flat, ~_local_minima(cost, np).reshape(-1)))
+        for k in (1, 3, 5):
+            np.testing.assert_array_equal(np.asarray(select_starts_jax(jnp.asarray(cost), k)), order[:k])
+
+
+@pytest.mark.parametrize("loss", ["log", "l2"])
+def test_grid_scan_shared_equals_the_grid_scan_of_each_table(texels, loss):
+    wi, wo, values = texels
+    spec = ModelSpec(1, "exact", False, loss)
+    geom = geometry_terms(jnp.asarray(wi), jnp.asarray(wo))
+    free, fixed = jnp.asarray([True, False, True, True]), jnp.asarray([0.0, 1.7, 0.0, 0.0])
+    mg, ng = jnp.geomspace(1e-3, 1.0, 12), jnp.asarray([1.3, 1.5, 2.0])
+    y = jnp.asarray(values[:4])
+    w_lin = (
+        jnp.ones_like(y) if loss == "l2" else geom.cos_i[None, :, None] / (1 + y * geom.cos_i[None, :, None])
+    )
+    cost, theta = grid_scan_shared(spec, geom, y, w_lin, free, fixed, mg, ng)
+    for b in range(4):
+        data = ProblemData(geom=geom, y=y[b], sqrt_w=jnp.ones_like(y[b]), free=free, theta_fixed=fixed)
+        c0, t0 = grid_scan(spec, data, w_lin[b], mg, ng)
+        np.testing.assert_allclose(cost[b], c0, rtol=1e-10)
+        np.testing.assert_allclose(theta[b], t0, rtol=1e-9, atol=1e-14)
+        assert np.all(theta[b][..., 1] == 1.7)  # the held n in every column
+
+
+@pytest.fixture(scope="module")
+def cornell_batch():
+    wi, wo = synthetic.cornell_geometry()
+    tables = [
+        synthetic.measure(bf.CookTorrance(**p), wi, wo, ["Y"], noise={"lognormal": 0.02}, seed=40 + k)
+        for k, p in enumerate(TRUTHS)
+    ]
+    return tables, bf.fit_batch(tables, n_starts=3)
+
+
+def test_a_table_in_a_batch_gets_the_answer_fit_gives_it_alone(cornell_batch):
+    """The issue's tolerances: statuses equal, theta to 1e-8, cost to 1e-12 (fit() of one table
+    runs the same lockstep program as a batch)."""
+    tables, res = cornell_batch
+    for i, table in enumerate(tables):
+        single = bf.fit(table, covariance="robust")
+        assert res.status[i] == single.status, i
+        np.testing.assert_allclose(res.theta[i], single.theta, rtol=1e-8, atol=1e-300)
+        assert res.cost[i] == pytest.approx(single.cost, rel=1e-12)
+        assert [w.code for w in res.warnings[i]] == list(single.warning_codes)
+
+
+def test_permuting_the_batch_permutes_the_answers(cornell_batch):
+    tables, res = cornell_batch
+    order = [3, 0, 4, 2, 1]
+    again = bf.fit_batch([tables[k] for k in order], n_starts=3)
+    np.testing.assert_allclose(again.theta, res.theta[order], rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(again.cost, res.cost[order], rtol=1e-12)
+    assert again.status == tuple(res.status[k] for k in order)
+    np.testing.assert_array_equal(again.steps, res.steps[order])
+
+
+def test_hopeless_tables_leave_the_others_unchanged_and_name_their_status(texels):
+    """All zeros, and a table whose lobe no sample sees (a mirror lobe away from every pair's half
+    vector), beside ordinary tables: the ordinary ones get the answers they get alone."""
+    wi, wo, values = texels
+    h = wi + wo
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    zeros = np.zeros_like(values[0])
+    # m = 1e-4: D at every sample's half vector underflows, so only the diffuse part is seen
+    unseen = np.asarray(bf.evaluate(bf.CookTorrance(m=1e-4, kd=[0.3], ks=[0.5], n=1.5), wi, wo))
+    assert np.min(1 - h[:, 2]) > 1e-4  # no half vector within the lobe
+    mixed = np.stack([values[0], zeros, values[1], unseen, values[2]])
+    res = bf.fit_batch(mixed, wi, wo, channels=["Y"])
+    alone = bf.fit_batch(values[:3], wi, wo, channels=["Y"])
+    np.testing.assert_allclose(res.theta[[0, 2, 4]], alone.theta, rtol=1e-12)
+    np.testing.assert_allclose(res.cost[[0, 2, 4]], alone.cost, rtol=1e-12)
+    assert [res.status[k] for k in (0, 2, 4)] == list(alone.status)
+    # all zeros: nothing to fit but the bounds, kd = ks = 0, and m, n not identified
+    assert res.theta[1, 2] == 0 and res.theta[1, 3] == 0
+    assert {"m_not_identified", "n_not_identified"} <= {w.code for w in res.warnings[1]}
+    # the unseen lobe: the diffuse part is fitted, the lobe is reported as such (no silent pass)
+    assert res.theta[3, 2] == pytest.approx(0.3, rel=1e-6)
+    codes = {w.code for w in res.warnings[3]}
+    assert res.status[3] != "converged" or codes & {"m_not_identified", "m_unresolved"}, (
+        res.status[3],
+        codes,
+    )
+
+
+def test_the_stock_optimistix_lm_reaches_the_same_costs_for_a_batch(texels):
+    wi, wo, values = texels
+    fast = bf.fit_batch(values, wi, wo, channels=["Y"])
+    stock = bf.fit_batch(values, wi, wo, channels=["Y"], solver="optx-lm")
+    both = np.asarray(fast.ok) & np.asarray(stock.ok)
+    assert both.sum() >= 10
+    rel = (fast.cost - stock.cost) / stock.cost
+    assert np.all(rel[both] <= 1e-9), rel
+
+
+def test_the_quick_report_of_plain_tables_is_the_per_table_report(texels, cornell_batch, monkeypatch):
+    """_plain_tables skips the per-table report where its array tests show nothing to report:
+    every table's status and warnings, made both ways, agree."""
+    wi, wo, values = texels
+    original = _batch._plain_tables
+    for args, kw in (((values, wi, wo), {"channels": ["Y"]}), ((cornell_batch[0],), {})):
+        taken = []
+
+        def spy(res, setup, warnings=False, taken=taken):
+            out = original(res, setup, warnings)
+            taken.append(out)
+            return out
+
+        with monkeypatch.context() as m:
+            m.setattr(_batch, "_plain_tables", spy)
+            quick = bf.fit_batch(*args, **kw)
+            m.setattr(
+                _batch, "_plain_tables", lambda res, setup, warnings=False: np.zeros(len(res.steps), bool)
+            )
+            full = bf.fit_batch(*args, **kw)
+        assert quick.status == full.status and quick.messages == full.messages
+        assert [tuple(w) for w in quick.warnings] == [tuple(w) for w in full.warnings]
+        assert any(t.any() for t in taken)  # the quick path was taken for some tables
