@@ -589,7 +589,7 @@ def step_program_size(n_samples: int) -> dict:
     spec = ModelSpec(n_channels=1, loss="l2")
     rows = max(_lockstep.SMALL_CHUNK, _lockstep.CHUNK_VALUES // n_samples)
     wi, wo = synthetic.random_pairs(n_samples, seed=1)
-    geom = geometry_terms(jnp.asarray(wi), jnp.asarray(wo))
+    geom = _lockstep._geometry(jnp.asarray(wi), jnp.asarray(wo))
     init, segment = _lockstep._programs(spec, 1.01e-8, 1e-10)  # tolerances of its own: a new program
     data = _lockstep._Rows(
         y=jnp.ones((rows, n_samples, 1)), sqrt_w=jnp.ones((rows, n_samples, 1)),
@@ -597,7 +597,7 @@ def step_program_size(n_samples: int) -> dict:
     )  # fmt: skip
     u = jnp.zeros((rows, 4))
     state, _ = init(u, geom, data)
-    lowered = segment.lower(u, state, geom, data, np.int32(512), np.int32(4))
+    lowered = segment.program.lower(u, state, geom, data, np.int32(512), np.int32(4))
     t0 = time.perf_counter()
     compiled = lowered.compile()
     seconds = time.perf_counter() - t0

@@ -25,7 +25,8 @@ the others unchanged (``tests/test_lockstep.py``).
 
 The pipeline around the solve is :mod:`brdf_fit.fitting._engine`'s, step for step: the automatic
 start on the init grid (for all tables in matrix products, :func:`brdf_fit.fitting._starts.grid_scan_shared`),
-the best of the starts, the active set of ``kd, ks >= 0`` re-solved for the tables whose bounds
+the best of the starts (and, for the few tables whose starts all failed, the next
+:data:`RETRY_STARTS` grid points), the active set of ``kd, ks >= 0`` re-solved for the tables whose bounds
 changed, and the answer with its covariance (:func:`brdf_fit.fitting._engine.answer`).
 
 References
@@ -54,7 +55,7 @@ from brdf_fit.fitting._lm import _State, fused_lm
 from brdf_fit.fitting._losses import linear_weights
 from brdf_fit.fitting._parameters import to_constrained, to_unconstrained
 from brdf_fit.fitting._problem import Geometry, ModelSpec, ProblemData, geometry_terms, theta_of
-from brdf_fit.fitting._solvers import NONFINITE, _result_code
+from brdf_fit.fitting._solvers import NONFINITE, SUCCESS, _result_code
 from brdf_fit.fitting._starts import grid_scan_shared, select_starts_jax
 
 __all__ = ["SEGMENT_STEPS", "batched_normal_equations", "fit_tables", "solve_rows"]
@@ -63,6 +64,8 @@ __all__ = ["SEGMENT_STEPS", "batched_normal_equations", "fit_tables", "solve_row
 SEGMENT_STEPS = 4
 #: Values (rows x samples x channels) per compiled call of the solver, at most.
 CHUNK_VALUES = 2**17
+#: Grid points a table whose automatic starts all failed is solved from next (the next best).
+RETRY_STARTS = 2
 #: Grid points (tables x the init grid's points) per compiled call of the automatic start.
 GRID_POINTS = 2**16
 
@@ -240,6 +243,7 @@ def _cached(name: str, static: str, program):
             return program_cache.call(name, static, program, *args)
         return program(*args)
 
+    call.program = program  # the jitted function (its lowering and size: scripts/bench_fit.py)
     return call
 
 
@@ -374,9 +378,14 @@ def fit_tables(
     fixed_vals = np.asarray(fixed_vals, dtype)
     if cfg.grid:
         theta0, real = _grid_starts(cfg, geom, y, sqrt_w, free_user, fixed_vals, m_grid, n_grid)
+        # the next grid points, for the tables whose every start failed
+        (theta0, spare), (real, spare_real) = (
+            (v[:, : cfg.k_starts], v[:, cfg.k_starts :]) for v in (theta0, real)
+        )
     else:
         theta0 = np.where(free_user, np.asarray(theta_init, dtype), fixed_vals)
         real = np.ones(theta0.shape[:2], bool)
+        spare, spare_real = theta0[:, :0], real[:, :0]
     k = theta0.shape[1]
     # a kd or ks that the closed-form solve put at 0 starts held at the bound (as in the engine)
     free0 = free_user[None, None, :] & ~((theta0 == 0) & (np.arange(p) >= 2))
@@ -402,6 +411,29 @@ def fit_tables(
     log = engine.StartLog(
         theta0=theta0, theta=th, cost=np.where(np.isfinite(cost_k), cost_k, np.inf), code=code_k, real=real
     )
+    # a second chance only for the tables whose starts all failed: the next RETRY_STARTS grid points
+    again = np.flatnonzero((code != int(SUCCESS)) & np.any(spare_real, axis=1))
+    if again.size:
+        r = spare.shape[1]
+        free_r = free_user[None, None, :] & ~((spare[again] == 0) & (np.arange(p) >= 2))
+        th_r, code_r, steps_r, cost_r = solve(
+            spare[again].reshape(-1, p), free_r.reshape(-1, p), np.repeat(again, r)
+        )
+        th_r, code_r, steps_r, cost_r = (
+            v.reshape(again.size, r, *v.shape[1:]) for v in (th_r, code_r, steps_r, cost_r)
+        )
+        # the first answer competes with the new ones (it comes first, so it wins ties)
+        cand = [
+            np.concatenate([x[:, None], y_], axis=1)
+            for x, y_ in ((theta[again], th_r), (free[again], free_r))
+        ]
+        c_code = np.concatenate([code[again, None], code_r], axis=1)
+        c_cost = np.concatenate([cost_k[again, best[again], None], cost_r], axis=1)
+        c_real = np.concatenate([np.ones((again.size, 1), bool), spare_real[again]], axis=1)
+        pick_r = np.asarray(_best_starts(jnp.asarray(c_code), jnp.asarray(c_cost), jnp.asarray(c_real)))
+        rows_r = np.arange(again.size), pick_r
+        theta[again], free[again], code[again] = cand[0][rows_r], cand[1][rows_r], c_code[rows_r]
+        steps[again] += np.sum(np.where(spare_real[again], steps_r, 0), axis=1).astype(np.int32)
     # the active set (as the engine's rounds): hold or release the bounds at each table's answer
     # and re-solve the tables whose bounds changed, up to cfg.rounds times
     rows_all = (y, sqrt_w)
@@ -463,7 +495,7 @@ def _grid_starts(cfg, geom, y, sqrt_w, free_user, fixed_vals, m_grid, n_grid):
     intermediate arrays leave the cache: 16,384 tables at once take several times as long)."""
     # the l2 losses' linear weights do not depend on the data: equal weights give equal sums
     shared = cfg.spec.loss in ("l2", "cosine_l2") and bool(np.all(sqrt_w == sqrt_w[:1]))
-    run = _grid_program(cfg.spec, cfg.k_starts, shared)
+    run = _grid_program(cfg.spec, cfg.k_starts + RETRY_STARTS, shared)
     b = y.shape[0]
     chunk = max(SMALL_TABLES, GRID_POINTS // (np.size(m_grid) * len(n_grid)))
     held = [jnp.asarray(v) for v in (free_user, fixed_vals, m_grid, n_grid)]
