@@ -464,17 +464,18 @@ def run_ceres(binary: Path, mode: str, repeats: int) -> list[dict]:
     return rows
 
 
+def peer_directions(rng: np.random.Generator, n: int, cos_min: float) -> np.ndarray:
+    """The peer's directions: cos theta ~ U[cos_min, 1], phi ~ U[0, 2 pi), (n, 3)."""
+    c, ph = rng.uniform(cos_min, 1.0, n), rng.uniform(0.0, 2 * np.pi, n)
+    sn = np.sqrt(1 - c * c)
+    return np.stack([sn * np.cos(ph), sn * np.sin(ph), c], axis=1)
+
+
 def ceres_problem(n: int, seed: int = 11):
     """The peer's synthetic problem (its header): cos theta ~ U[0.05, 1] and phi ~ U[0, 2 pi) for wi
     and wo, truth m = 0.21, n = 1.55, kd = 0.3, ks = 0.6, 2 % log-normal noise (our own draws)."""
     rng = np.random.default_rng(seed)
-
-    def dirs():
-        c, ph = rng.uniform(0.05, 1.0, n), rng.uniform(0.0, 2 * np.pi, n)
-        sn = np.sqrt(1 - c * c)
-        return np.stack([sn * np.cos(ph), sn * np.sin(ph), c], axis=1)
-
-    wi, wo = dirs(), dirs()
+    wi, wo = peer_directions(rng, n, 0.05), peer_directions(rng, n, 0.05)
     truth = bf.CookTorrance(m=0.21, kd=[0.3], ks=[0.6], n=1.55)
     return synthetic.measure(truth, wi, wo, ["Y"], noise={"lognormal": 0.02}, seed=seed)
 
@@ -506,13 +507,7 @@ def peer_texels(n_texels: int = 16384, n_samples: int = 64, seed: int = 777):
     kd ~ U(0.05, 0.5), ks ~ U(0.2, 0.9); y = f * exp(0.02 N(0, 1)). Returns ``wi, wo, y (T, S, 1)``
     and the L2 cost at the truth per texel (our own draws, the peer's distributions)."""
     rng = np.random.default_rng(seed)
-
-    def dirs():
-        c, ph = rng.uniform(0.1, 1.0, n_samples), rng.uniform(0.0, 2 * np.pi, n_samples)
-        sn = np.sqrt(1 - c * c)
-        return np.stack([sn * np.cos(ph), sn * np.sin(ph), c], axis=1)
-
-    wi, wo = dirs(), dirs()
+    wi, wo = peer_directions(rng, n_samples, 0.1), peer_directions(rng, n_samples, 0.1)
     lo, hi = np.array([0.1, 1.3, 0.05, 0.2]), np.array([0.5, 2.0, 0.5, 0.9])
     truth = lo + (hi - lo) * rng.random((n_texels, 4))
     f = np.stack(

@@ -1,26 +1,26 @@
-"""``fit_batch()``: many tables of one geometry in one ``vmap``-ed solve, split across devices.
+"""``fit_batch()``: many tables of one geometry, solved together.
 
 A material library measured on one instrument, or the texels of a spatially varying material, is
-B tables that share the direction pairs. ``fit_batch`` runs :mod:`brdf_fit.fitting`'s pipeline --
-the one :func:`brdf_fit.fit` runs for a single table: init grid, the best starts, the active set
-for ``kd, ks >= 0``, covariance -- ``vmap``-ed over the tables, and splits each chunk of tables
-evenly over the available devices: each device runs the same jitted program on its share, all
-dispatched before any result is read, so that they compute at once. The tables are independent, so
-the devices need no collective and none waits for another's slowest table. (A GSPMD-partitioned
-program, ``jax.jit`` with a ``NamedSharding`` over a ``Mesh``, hung XLA's CPU runtime on two forced
-host devices with the default solver; a ``shard_map`` of it too.) The answer for a
-table does not depend on how many devices share the batch or which tables are beside it: under
-``vmap`` a table that has converged stops changing while others iterate (``tests/test_batch.py``
-checks two forced host devices against one, and each table against ``fit``).
+B tables that share the direction pairs. With the default solver (``"lm"``) the batch is one
+block-diagonal least-squares problem solved in lockstep (:mod:`brdf_fit.fitting._lockstep`): the
+pipeline :func:`brdf_fit.fit` runs for a single table -- init grid, the best starts, the active
+set for ``kd, ks >= 0``, covariance -- with the geometry computed once, every table's
+Levenberg-Marquardt state advancing together, and the tables that have stopped leaving the work.
+``fit()`` of one table runs the same programs (a batch of one), so that a table's answer is the
+one it gets alone (``tests/test_lockstep.py``); the chunks of the solve go round ``devices``.
 
-Under ``vmap`` a chunk's solve runs as long as its slowest table, and a few tables of a texture
-(noisy, 64 samples) need ten times the steps of the median one. With the default solver the
-tables are first solved with at most :data:`FIRST_PASS_STEPS` steps per solve; those where a
-solve reached it are solved again from their start with ``max_steps``, in chunks of their own.
-A table's answer is the one a single pass gives.
+The other solvers that run inside jit (:data:`brdf_fit.fitting._engine.ENGINE_SOLVERS`) run the
+engine's pipeline ``vmap``-ed over the tables, each chunk split evenly over the devices (each
+device runs the same jitted program on its share, all dispatched before any result is read; a
+GSPMD-partitioned program hung XLA's CPU runtime on two forced host devices). So do the default
+solver's tables of more than twice :data:`brdf_fit.fitting._engine.SUBSAMPLE_SIZE` samples, whose
+start is found on a subsample; since under ``vmap`` a chunk's solve runs as long as its slowest
+table, that solver first runs every table with at most :data:`FIRST_PASS_STEPS` steps and solves
+the tables that reached it again.
 
-The one difference from :func:`brdf_fit.fit` is the default ``n_starts=1`` (for speed), and the
-solvers: those that run inside jit (:data:`brdf_fit.fitting._engine.ENGINE_SOLVERS`).
+The one difference from :func:`brdf_fit.fit` is the default ``n_starts=1`` (for speed). The
+statuses come from array tests where a table has nothing to report, and the named warnings of a
+table are made when it is first read (:class:`_TableWarnings`).
 """
 
 from __future__ import annotations
