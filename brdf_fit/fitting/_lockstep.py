@@ -55,7 +55,7 @@ from brdf_fit.fitting._lm import _State, fused_lm
 from brdf_fit.fitting._losses import linear_weights
 from brdf_fit.fitting._parameters import to_constrained, to_unconstrained
 from brdf_fit.fitting._problem import Geometry, ModelSpec, ProblemData, geometry_terms, theta_of
-from brdf_fit.fitting._solvers import NONFINITE, SUCCESS, _result_code
+from brdf_fit.fitting._solvers import FAILED, NONFINITE, _result_code
 from brdf_fit.fitting._starts import grid_scan_shared, select_starts_jax
 
 __all__ = ["SEGMENT_STEPS", "batched_normal_equations", "fit_tables", "solve_rows"]
@@ -411,8 +411,10 @@ def fit_tables(
     log = engine.StartLog(
         theta0=theta0, theta=th, cost=np.where(np.isfinite(cost_k), cost_k, np.inf), code=code_k, real=real
     )
-    # a second chance only for the tables whose starts all failed: the next RETRY_STARTS grid points
-    again = np.flatnonzero((code != int(SUCCESS)) & np.any(spare_real, axis=1))
+    # a second chance only for the tables whose starts all failed (not those stopped at the step
+    # limit, which need steps rather than starts): the next RETRY_STARTS grid points
+    failed = np.isin(code, [int(FAILED), int(NONFINITE)])
+    again = np.flatnonzero(failed & np.any(spare_real, axis=1))
     if again.size:
         r = spare.shape[1]
         free_r = free_user[None, None, :] & ~((spare[again] == 0) & (np.arange(p) >= 2))
