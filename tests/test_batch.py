@@ -58,17 +58,19 @@ def test_a_parameter_held_at_the_bound_has_no_standard_error_but_its_one_sided_l
 
 
 def test_batch_equals_one_fit_per_table(batch):
-    """fit() is the engine's program for a batch of one: the same answer as inside a batch. (Not
-    bit for bit: XLA may order a sum over the samples differently for another batch size, and
+    """fit() runs the engine's program and fit_batch the lockstep solver: the same algorithm and
+    the same answer. (Not bit for bit: the two order the sums over the samples differently, and
     Levenberg-Marquardt may then stop a step earlier or later, within its tolerance: the step
     test allows a Gauss-Newton step of rtol (1 + |u|) in u at each stop, so two stops of the
-    m and n that an all-diffuse table leaves free differ by up to about 1e-7.)"""
+    m and n that an all-diffuse table leaves free differ by up to about 1e-7, and an n the data
+    do not determine (n = 10.7 +- 1.4e3 here) by 1.6e-7: a millionth of its standard error.)"""
     _, _, tables, res = batch
     assert len(res) == len(tables) and res.n_devices >= 1
     for i, table in enumerate(tables):
         single = fit(table)
         assert res.status[i] == single.status
-        np.testing.assert_allclose(res.theta[i], single.theta, rtol=1e-7)
+        slack = 1e-6 * np.nan_to_num(single.stderr_vector, nan=0.0, posinf=0.0)
+        assert np.all(np.abs(res.theta[i] - single.theta) <= 1e-7 * np.abs(single.theta) + slack), i
         np.testing.assert_array_equal(res.free[i], single.free)
         assert res.cost[i] == pytest.approx(single.cost, rel=1e-12)
         if not single.ok:

@@ -112,15 +112,17 @@ def test_default_solver_reaches_the_cost_of_optimistix_lm(noisy_gold, noisy_gold
 
 
 def test_fit_batch_equals_fit(noisy_gold, noisy_gold_fits):
-    # one table: fit() runs the batch program with a batch of one, so the numbers are the same bits
+    """fit_batch solves in lockstep and fit() with the engine's program: the same algorithm, so the
+    same answer up to the order of the sums over the samples (LM may stop a step apart within
+    its tolerance; the covariance amplifies that by the condition number)."""
     batch = bf.fit_batch([noisy_gold[0]], fresnel="conductor", n_starts=3)
     single = noisy_gold_fits[0]
     assert batch.status == (single.status,) and batch.parameter_names == single.parameter_names
-    np.testing.assert_array_equal(batch.theta[0], single.theta)
-    np.testing.assert_array_equal(batch.stderr_vector[0], single.stderr_vector)
-    assert batch.cost[0] == single.cost
+    np.testing.assert_allclose(batch.theta[0], single.theta, rtol=1e-7)
+    np.testing.assert_allclose(batch.stderr_vector[0], single.stderr_vector, rtol=1e-5)
+    assert batch.cost[0] == pytest.approx(single.cost, rel=1e-12)
     assert tuple(x.code for x in batch.warnings[0]) == single.warning_codes
-    assert float(batch.params(0).k) == single.theta[-1]
+    assert float(batch.params(0).k) == pytest.approx(single.theta[-1], rel=1e-7)
 
 
 def test_held_index_and_physical_mode(gold, geometry):

@@ -6,8 +6,9 @@ block-diagonal least-squares problem solved in lockstep (:mod:`brdf_fit.fitting.
 pipeline :func:`brdf_fit.fit` runs for a single table -- init grid, the best starts, the active
 set for ``kd, ks >= 0``, covariance -- with the geometry computed once, every table's
 Levenberg-Marquardt state advancing together, and the tables that have stopped leaving the work.
-``fit()`` of one table runs the same programs (a batch of one), so that a table's answer is the
-one it gets alone (``tests/test_lockstep.py``); the chunks of the solve go round ``devices``.
+A table's answer is the one it gets alone (``tests/test_lockstep.py``), and that of ``fit()``
+(the engine's program, the same algorithm) within the solver's tolerance; the chunks of the solve
+go round ``devices``.
 
 The other solvers that run inside jit (:data:`brdf_fit.fitting._engine.ENGINE_SOLVERS`) run the
 engine's pipeline ``vmap``-ed over the tables, each chunk split evenly over the devices (each

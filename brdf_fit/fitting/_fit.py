@@ -28,7 +28,6 @@ import numpy as np
 from brdf_fit._errors import BRDFFitError
 from brdf_fit._progress import progress_bar
 from brdf_fit.fitting import _engine as engine
-from brdf_fit.fitting import _lockstep as lockstep
 from brdf_fit.fitting._bound_intervals import BoundProblem, bound_intervals
 from brdf_fit.fitting._covariance import ILL_CONDITIONED, GaussNewtonStats
 from brdf_fit.fitting._inputs import (
@@ -201,13 +200,12 @@ def fit(
             np.asarray(cap, np.int32),
         )
     )
-    lockstep_args = (wi, wo, y, free_user, fixed_vals, mg, ng, opts.engine_covariance == "robust")
-    lockstep_init = None if auto else theta_init[None]
 
     def solve(weights: np.ndarray) -> engine.TableFit:
-        if solver == "lm" and not subsample:
-            # the default solver's path: fit_batch's lockstep program with a batch of one
-            return _lockstep_fit(cfg, lockstep_args, weights, lockstep_init, cap, dtype)
+        # One compiled program per table shape, which the CLI's program cache serves to the next
+        # process. (fit_batch's lockstep programs, run as a batch of one, would give a table the
+        # answer it gets in a batch bit for bit, but they are seven programs and a dozen calls:
+        # measured, the CLI's warm run took twice as long.)
         again = list(arrays)
         again[3] = jax.device_put(np.asarray(weights[None], dtype))
         return engine.run_batch(cfg, *again) if solver in engine.ENGINE_SOLVERS else _host_solves(cfg, *again)
@@ -579,27 +577,6 @@ def _host_solves(
         answer=out, steps=np.asarray(steps), rounds=np.asarray(rounds), starts=log, capped=np.asarray(False)
     )
     return jax.tree_util.tree_map(lambda v: np.asarray(v)[None], out)  # a batch of one, as the engine's
-
-
-def _lockstep_fit(
-    cfg: engine.EngineConfig, args: tuple, w: np.ndarray, theta_init, cap: int, dtype
-) -> engine.TableFit:
-    """:func:`brdf_fit.fitting._lockstep.fit_tables` of the one table (a batch of one)."""
-    wi, wo, y, free_user, fixed_vals, mg, ng, robust = args
-    return lockstep.fit_tables(
-        cfg,
-        np.asarray(wi, dtype),
-        np.asarray(wo, dtype),
-        np.asarray(y[None], dtype),
-        np.asarray(w[None], dtype),
-        free_user,
-        fixed_vals,
-        mg,
-        ng,
-        robust,
-        theta_init=theta_init,
-        step_cap=cap,
-    )
 
 
 _problems_jit = jax.jit(engine.problems, static_argnums=0)
