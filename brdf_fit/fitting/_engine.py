@@ -14,11 +14,12 @@
 4. the residuals, Jacobian, metrics and covariance at the answer
    (:func:`diagnose`, :func:`brdf_fit.fitting.gauss_newton_stats`).
 
-The default solver runs these steps in lockstep over a batch (:mod:`brdf_fit.fitting._lockstep`,
-with :func:`best_start`, :func:`active_set_update` and :func:`answer` from here); this
-``vmap``-ed pipeline serves the other solvers, and tables large enough for the subsampled
-start: :func:`brdf_fit.fit_batch` ``vmap``-s it over tables (a share of them on each device)
-and :func:`brdf_fit.fit` calls the same compiled program with a batch of one; what they add is
+:func:`brdf_fit.fit` calls this program with a batch of one (one program per table shape, which
+the CLI's program cache serves to the next process). :func:`brdf_fit.fit_batch` runs the
+default solver's steps in lockstep over the batch instead (:mod:`brdf_fit.fitting._lockstep`,
+with :func:`best_start`, :func:`active_set_update` and :func:`answer` from here), and ``vmap``-s
+this pipeline over the tables for the other solvers and for tables large enough for the
+subsampled start (a share of them on each device); what they add is
 the presentation of the result (statuses, named warnings). A table's answer does not depend on
 the tables beside it (under ``vmap`` a finished table's loops stop changing it), up to the order
 in which XLA sums over the samples for another batch size: a solver may then stop a step apart,
