@@ -100,9 +100,12 @@ def fit_batch(
         Devices to shard the batch over (default: all of ``jax.devices()``). The batch is padded
         to a multiple of their number.
     chunk_size : int, optional
-        Tables per compiled call (default :data:`DEFAULT_CHUNK_PER_DEVICE` per device, fewer for
-        tables of more than :data:`CHUNK_VALUES` / 256 values): one compilation serves all
-        chunks; ``progress`` shows a bar over them.
+        Tables per compiled call of the engine's path (the solvers other than ``"lm"``, and
+        tables of more than twice :data:`brdf_fit.fitting._engine.SUBSAMPLE_SIZE` samples;
+        default :data:`DEFAULT_CHUNK_PER_DEVICE` per device, fewer for tables of more than
+        :data:`CHUNK_VALUES` / 256 values): one compilation serves all chunks; ``progress``
+        shows a bar over them. The default solver's lockstep sizes its own calls
+        (:data:`brdf_fit.fitting._lockstep.CHUNK_VALUES` values each).
 
     Returns
     -------
