@@ -298,44 +298,39 @@ def solve_rows(
     init, segment = _programs(spec, float(rtol), float(atol))
     cap = np.asarray(max_steps, np.int32)
     u = np.array(u0)
-    state = code = None
 
-    def run(fn, idx, size, d, *state_in):
+    def gather(idx: np.ndarray, size: int, k: int):
+        """The chunk's row indices (the last repeated to ``size``) and a placement on its device."""
         sel = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
-        data = _Rows(**{k: v[sel] for k, v in rows.items()})
-        args = (u[sel], *(jax.tree_util.tree_map(lambda v: v[sel], x) for x in state_in), data)
-        if len(devices) > 1:  # one device: NumPy arguments go to jit as they are (its fast path)
-            args = jax.device_put(args, d)
-        return fn(args[0], *args[1:-1], jax.device_put(geom, d) if len(devices) > 1 else geom, args[-1], size)
+        device = devices[k % len(devices)]
+        # one device: NumPy arguments go to jit as they are (its fast path)
+        place = (lambda x: x) if len(devices) == 1 else (lambda x: jax.device_put(x, device))
+        return sel, place, place(_Rows(**{name: v[sel] for name, v in rows.items()}))
 
-    def finish(calls):
-        nonlocal state, code
-        for (idx, _), out in calls:
-            out = jax.tree_util.tree_map(np.asarray, out)
-            if state is None:  # the first init: the arrays of every row, filled below
-                state = jax.tree_util.tree_map(lambda v: np.zeros((r_count, *v.shape[1:]), v.dtype), out[-2])
-                code = np.zeros(r_count, np.int32)
-            if len(out) == 3:
-                u[idx] = out[0][: idx.size]
-            _scatter(state, out[-2], idx)
-            code[idx] = out[-1][: idx.size]
+    # the first state of every row; chunks dispatched before any is read
+    calls = []
+    for k, (idx, size) in enumerate(_plan(np.arange(r_count), chunk)):
+        sel, place, data = gather(idx, size, k)
+        calls.append((idx, init(place(u[sel]), place(geom), data)))
+    first = jax.tree_util.tree_map(np.asarray, calls[0][1][0])
+    state = jax.tree_util.tree_map(lambda v: np.zeros((r_count, *v.shape[1:]), v.dtype), first)
+    code = np.zeros(r_count, np.int32)
+    for idx, (carry, c) in calls:
+        _scatter(state, carry, idx)
+        code[idx] = np.asarray(c)[: idx.size]
 
-    plan = _plan(np.arange(r_count), chunk)
-    finish(
-        [
-            (c, run(lambda u_in, g, data, _: init(u_in, g, data), *c, devices[k % len(devices)]))
-            for k, c in enumerate(plan)
-        ]
-    )
     pending = np.flatnonzero(~state.terminate & (state.num_steps < max_steps))
-
-    def step(u_in, st, g, data, size):
-        return segment(u_in, st, g, data, cap, np.int32(SEGMENT_STEPS if size == chunk else SMALL_STEPS))
-
     while pending.size:
-        plan = _plan(pending, chunk)
-        calls = [(c, run(step, *c, devices[k % len(devices)], state)) for k, c in enumerate(plan)]
-        finish(calls)
+        calls = []
+        for k, (idx, size) in enumerate(_plan(pending, chunk)):
+            sel, place, data = gather(idx, size, k)
+            steps = np.int32(SEGMENT_STEPS if size == chunk else SMALL_STEPS)
+            carry = place(jax.tree_util.tree_map(lambda v: v[sel], state))  # noqa: B023
+            calls.append((idx, segment(place(u[sel]), carry, place(geom), data, cap, steps)))
+        for idx, (u_out, carry, c) in calls:
+            u[idx] = np.asarray(u_out)[: idx.size]
+            _scatter(state, carry, idx)
+            code[idx] = np.asarray(c)[: idx.size]
         pending = pending[~state.terminate[pending] & (state.num_steps[pending] < max_steps)]
     finite = np.all(np.isfinite(u), axis=1) & np.isfinite(state.cost)
     code = np.where(finite, code, int(NONFINITE))
@@ -371,7 +366,7 @@ def fit_tables(
     """
     spec, p = cfg.spec, cfg.spec.size
     dtype = np.dtype(y.dtype)
-    b, _, _c = y.shape
+    b = y.shape[0]
     geom = _geometry(jnp.asarray(wi, dtype), jnp.asarray(wo, dtype))
     sqrt_w = np.sqrt(w)
     free_user = np.asarray(free_user, bool)
