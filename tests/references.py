@@ -207,3 +207,28 @@ def reference_optimality(theta, wi, wo, y, free=None, *, h: float = 1e-6, **form
         scale = np.linalg.norm(col) * np.linalg.norm(r)
         cosines[k] = abs(col @ r) / scale if scale > 0 else 0.0
     return 0.5 * float(r @ r), cosines
+
+
+#: Grey Cook-Torrance materials for batch tests: glossy to broad, weak and strong lobes, one all
+#: diffuse (m and n not identified) and one of a high index.
+GREY_MATERIALS = [
+    dict(m=0.15, kd=[0.3], ks=[0.2], n=1.6),
+    dict(m=0.4, kd=[0.1], ks=[0.8], n=2.4),
+    dict(m=0.07, kd=[0.5], ks=[0.05], n=1.3),
+    dict(m=0.25, kd=[0.2], ks=[0.0], n=1.5),  # all diffuse: m, n not identified
+    dict(m=0.6, kd=[0.02], ks=[0.5], n=2.9),
+]
+
+
+def grey_tables(seed: int):
+    """``(wi, wo, tables)``: :data:`GREY_MATERIALS` measured at the Cornell geometry with 2 %
+    log-normal noise, table k with seed ``seed + k``."""
+    import brdf_fit as bf
+    from data_loaders import synthetic
+
+    wi, wo = synthetic.cornell_geometry()
+    tables = [
+        synthetic.measure(bf.CookTorrance(**p), wi, wo, ["Y"], noise={"lognormal": 0.02}, seed=seed + k)
+        for k, p in enumerate(GREY_MATERIALS)
+    ]
+    return wi, wo, tables

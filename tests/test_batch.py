@@ -11,6 +11,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from references import GREY_MATERIALS, grey_tables
 
 import brdf_fit as bf
 from brdf_fit._errors import BRDFFitError
@@ -18,22 +19,10 @@ from brdf_fit.fitting._batch import fit_batch
 from brdf_fit.fitting._fit import fit
 from data_loaders import synthetic
 
-MATERIALS = [
-    dict(m=0.15, kd=[0.3], ks=[0.2], n=1.6),
-    dict(m=0.4, kd=[0.1], ks=[0.8], n=2.4),
-    dict(m=0.07, kd=[0.5], ks=[0.05], n=1.3),
-    dict(m=0.25, kd=[0.2], ks=[0.0], n=1.5),  # all diffuse: m, n not identified
-    dict(m=0.6, kd=[0.02], ks=[0.5], n=2.9),
-]
-
 
 @pytest.fixture(scope="module")
 def batch():
-    wi, wo = synthetic.cornell_geometry()
-    tables = [
-        synthetic.measure(bf.CookTorrance(**p), wi, wo, ["Y"], noise={"lognormal": 0.02}, seed=20 + k)
-        for k, p in enumerate(MATERIALS)
-    ]
+    wi, wo, tables = grey_tables(20)
     return wi, wo, tables, fit_batch(tables, n_starts=3)  # the starts fit() takes by default
 
 
@@ -130,7 +119,7 @@ def test_two_forced_host_devices_give_the_same_answers_as_one(batch, tmp_path):
 
 def test_batch_input_errors(batch):
     wi, wo, tables, _ = batch
-    other = synthetic.measure(bf.CookTorrance(**MATERIALS[0]), wi[::-1], wo[::-1], ["Y"])
+    other = synthetic.measure(bf.CookTorrance(**GREY_MATERIALS[0]), wi[::-1], wo[::-1], ["Y"])
     with pytest.raises(BRDFFitError, match="other directions"):
         fit_batch([tables[0], other])
     with pytest.raises(BRDFFitError, match="wi= and wo="):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from references import grey_tables
 
 import brdf_fit as bf
 from brdf_fit.fitting import _batch, _lockstep
@@ -20,14 +21,6 @@ from data_loaders import synthetic
 
 jax = pytest.importorskip("jax")
 jnp = jax.numpy
-
-TRUTHS = [
-    dict(m=0.15, kd=[0.3], ks=[0.2], n=1.6),
-    dict(m=0.4, kd=[0.1], ks=[0.8], n=2.4),
-    dict(m=0.07, kd=[0.5], ks=[0.05], n=1.3),
-    dict(m=0.25, kd=[0.2], ks=[0.0], n=1.5),  # all diffuse: m, n not identified
-    dict(m=0.3, kd=[0.2], ks=[0.4], n=1.8),
-]
 
 
 @pytest.fixture(scope="module")
@@ -114,11 +107,7 @@ def test_grid_scan_shared_equals_the_grid_scan_of_each_table(texels, loss):
 
 @pytest.fixture(scope="module")
 def cornell_batch():
-    wi, wo = synthetic.cornell_geometry()
-    tables = [
-        synthetic.measure(bf.CookTorrance(**p), wi, wo, ["Y"], noise={"lognormal": 0.02}, seed=40 + k)
-        for k, p in enumerate(TRUTHS)
-    ]
+    _, _, tables = grey_tables(40)
     return tables, bf.fit_batch(tables, n_starts=3)
 
 
