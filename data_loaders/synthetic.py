@@ -9,6 +9,8 @@ Geometries (each returns ``(wi, wo)``, unit vectors of shape (N, 3), local frame
 - :func:`inplane_sweep`: goniometer sweeps in the plane of incidence.
 - :func:`random_pairs`: independent uniform or cosine-weighted hemisphere directions.
 - :func:`merl_grid`: the MERL half/difference grid (see :mod:`data_loaders.merl`).
+- :func:`half_diff_pairs`: a designed capture, every pair of a grid of half angles and one of
+  difference angles (Rusinkiewicz 1998), at one azimuth.
 
 :func:`measure` evaluates the model there and adds seeded noise (log-normal, Gaussian, outliers,
 growth toward grazing angles); the true parameters and the noise travel in the metadata.
@@ -39,11 +41,14 @@ from .errors import LoaderError
 from .table import BRDFTable
 
 __all__ = [
+    "CAPTURE_THETA_D_DEG",
+    "CAPTURE_THETA_H_DEG",
     "CORNELL_THETA_I_DEG",
     "CORNELL_THETA_S_RAD",
     "Noise",
     "cornell_angles",
     "cornell_geometry",
+    "half_diff_pairs",
     "inplane_sweep",
     "measure",
     "merl_grid",
@@ -194,6 +199,53 @@ def random_pairs(n: int, seed: int = 0, cosine_weighted: bool = False) -> tuple[
     rng = np.random.default_rng(seed)
     wi = _hemisphere(rng, int(n), cosine_weighted)
     wo = _hemisphere(rng, int(n), cosine_weighted)
+    return wi, wo
+
+
+#: A capture of 64 images (:func:`half_diff_pairs`): half angles dense where a lobe of m >= 0.1
+#: peaks (its width is about arctan m, 6 deg at m = 0.1) and out to where the diffuse term alone
+#: is seen; difference angles from near-normal to grazing incidence, where the Fresnel factor
+#: separates n from ks.
+CAPTURE_THETA_H_DEG = (0, 2, 4, 6, 8, 10, 13, 16, 20, 24, 29, 35, 42, 50, 60, 72)
+CAPTURE_THETA_D_DEG = (10, 40, 65, 80)
+
+
+def half_diff_pairs(
+    theta_h_deg: ArrayLike = CAPTURE_THETA_H_DEG,
+    theta_d_deg: ArrayLike = CAPTURE_THETA_D_DEG,
+    phi_d_deg: float = 90.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every (theta_h, theta_d) pair of the two grids at one phi_d, as (wi, wo), shape (Nh Nd, 3).
+
+    The half vector is tilted by theta_h in the plane phi = 0 and wi, wo lie at theta_d from it
+    (Rusinkiewicz, S. 1998, "A New Change of Variables for Efficient BRDF Representation",
+    Eurographics Workshop on Rendering, section 3; :func:`data_loaders.merl.half_diff_to_directions`).
+    At phi_d = 90 deg both directions have cos theta = cos theta_h cos theta_d, so every pair
+    with theta_h, theta_d < 90 deg is above the horizon; other azimuths may put one below, which
+    is refused. The defaults are a 64-image capture that determines every parameter of a
+    Cook-Torrance lobe of m >= 0.1 (:data:`CAPTURE_THETA_H_DEG`). Rows: theta_h outer.
+    """
+    from .merl import half_diff_to_directions
+
+    th = np.atleast_1d(np.asarray(theta_h_deg, dtype=float)).reshape(-1)
+    td = np.atleast_1d(np.asarray(theta_d_deg, dtype=float)).reshape(-1)
+    for name, a in (("theta_h_deg", th), ("theta_d_deg", td)):
+        if not (a.size and np.isfinite(a).all() and (a >= 0).all() and (a < 90).all()):
+            raise LoaderError(f"{name} {a.tolist()}", expected="angles in [0, 90) degrees")
+    if not math.isfinite(phi_d_deg):
+        raise LoaderError(f"phi_d_deg {phi_d_deg!r}", expected="a finite angle in degrees")
+    hh, dd = np.meshgrid(np.radians(th), np.radians(td), indexing="ij")
+    wi, wo = half_diff_to_directions(
+        hh.reshape(-1), dd.reshape(-1), np.full(hh.size, math.radians(phi_d_deg))
+    )
+    low = np.flatnonzero((wi[:, 2] <= 0) | (wo[:, 2] <= 0))
+    if low.size:
+        k = int(low[0])
+        raise LoaderError(
+            f"(theta_h, theta_d, phi_d) = ({th[k // td.size]:g}, {td[k % td.size]:g}, {phi_d_deg:g}) deg "
+            "puts a direction at or below the horizon",
+            expected="theta_h + theta_d < 90 deg, or phi_d = 90 deg",
+        )
     return wi, wo
 
 

@@ -9,10 +9,20 @@ bare ``fit_batch`` on the same texels in memory.
     n = 1.5, kd ~ U(0.05, 0.5) and ks ~ U(0.2, 0.9) per channel, independent per texel), with 2 %
     multiplicative noise: the median absolute error of m, the median relative errors of kd and
     ks, and the fraction converged. Goals: below 0.005, 2 %, 2 %, and at least 99 %.
+    The capture's 64 images are a designed one (``data_loaders.synthetic.half_diff_pairs``: half
+    angles dense near the lobe's peak, difference angles out to 80 deg). A contrast row fits a
+    small capture of 64 random direction pairs (no goal): with a single pair within 16 deg of the
+    lobe's peak, a lobe of m ~ 0.1 is seen by one sample and n trades against ks, which the
+    statuses and standard errors report.
 (c) Peak memory: the peak resident memory a fresh process adds while it runs ``fit_maps`` on
-    captures of two sizes, against the peak a fresh process adds while it fits one tile with
-    ``fit_batch`` from memory (one tile's working set). The goal: at most twice that, whatever the
+    captures of several sizes (``--memory-sizes``, squares or ``WxH``), against the peak a fresh
+    process adds while it fits one tile with ``fit_batch`` from memory (one tile's working set);
+    medians of ``--memory-repeats`` processes each. The goal: at most twice that, whatever the
     texture's size.
+(d) With ``--dask``: ``fit_maps`` on a ``distributed.LocalCluster`` of 1 and of 2 worker
+    processes (one thread each) against the in-process run on the same capture, runs interleaved
+    after a run that compiles on every worker; medians. The goal: 2 workers within 15 % of the
+    in-process rate.
 
 Prints a table and writes JSON (``--json``, default ``bench_maps.json`` in the current folder;
 ``bench_*.json`` is git-ignored). Run: ``python scripts/bench_maps.py`` (about ten minutes at the
@@ -61,21 +71,37 @@ def render(
             m, kd, ks
         )
 
-    size = maps["m"].shape[0]
+    height, width = maps["m"].shape
     rng = np.random.default_rng(seed)
-    out = np.empty((size, size, wi.shape[0], maps["kd"].shape[-1]))
-    for y in range(size):
+    out = np.empty((height, width, wi.shape[0], maps["kd"].shape[-1]))
+    for y in range(height):
         out[y] = np.asarray(
             one_row(jnp.asarray(maps["m"][y]), jnp.asarray(maps["kd"][y]), jnp.asarray(maps["ks"][y]))
         )
     return out * np.exp(noise * rng.standard_normal(out.shape))
 
 
-def make_capture(folder: Path, size: int, images: int, channels: int, noise: float) -> dict[str, np.ndarray]:
-    from data_loaders import synthetic, write_capture
+def geometry(kind: str, images: int) -> tuple[np.ndarray, np.ndarray]:
+    """The capture's direction pairs: ``"design"`` (64 images, :func:`half_diff_pairs`) or
+    ``"random"`` (``images`` uniform pairs)."""
+    from data_loaders import synthetic
 
-    wi, wo = synthetic.random_pairs(images, seed=13)
-    maps = known_maps(size, channels)
+    if kind == "random":
+        return synthetic.random_pairs(images, seed=13)
+    if images != 64:
+        raise SystemExit(f"--images {images}: the designed capture has 64 images (give --geometry random)")
+    return synthetic.half_diff_pairs()
+
+
+def make_capture(
+    folder: Path, size: int | tuple[int, int], images: int, channels: int, noise: float, kind: str = "design"
+) -> dict[str, np.ndarray]:
+    """Render a capture of known maps into ``folder``; ``size`` is a side or (width, height)."""
+    from data_loaders import write_capture
+
+    width, height = (size, size) if isinstance(size, int) else size
+    wi, wo = geometry(kind, images)
+    maps = {k: v[:height] for k, v in known_maps(width, channels).items()}
     write_capture(folder, wi, wo, render(maps, wi, wo, noise), format="exr")
     return maps
 
@@ -98,12 +124,12 @@ def bare_fit(capture_folder: Path) -> float:
     return time.perf_counter() - t0
 
 
-def maps_fit(capture_folder: Path, out: Path) -> tuple[float, object]:
+def maps_fit(capture_folder: Path, out: Path, scheduler=None) -> tuple[float, object]:
     import brdf_fit as bf
 
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
-    res = bf.fit_maps(capture_folder, out, tile_texels=TILE_TEXELS)
+    res = bf.fit_maps(capture_folder, out, tile_texels=TILE_TEXELS, scheduler=scheduler)
     return time.perf_counter() - t0, res
 
 
@@ -173,13 +199,78 @@ def run_child(mode: str, capture_folder: Path, out: Path) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def parse_size(text: str) -> tuple[int, int]:
+    """``"1024"`` or ``"4096x128"`` as (width, height)."""
+    w, _, h = text.lower().partition("x")
+    try:
+        width, height = int(w), int(h or w)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"size {text!r}: expected a side or WxH, e.g. 1024 or 4096x128"
+        ) from None
+    if width < 1 or height < 1:
+        raise argparse.ArgumentTypeError(f"size {text!r}: expected positive sides")
+    return width, height
+
+
+def memory(args, tmp: Path) -> dict:
+    """(c): the medians of ``args.memory_repeats`` fresh processes per size and mode."""
+    out = {}
+    for width, height in args.memory_sizes:
+        folder = tmp / f"mem{width}x{height}"
+        make_capture(folder, (width, height), args.images, args.channels, noise=0.02, kind=args.geometry)
+        tile, whole = [], []
+        for _ in range(args.memory_repeats):  # interleaved: the machine's state moves
+            tile.append(run_child("tile", folder, tmp / "mem_maps")["added_mb"])
+            whole.append(run_child("maps", folder, tmp / "mem_maps")["added_mb"])
+        t, w = statistics.median(tile), statistics.median(whole)
+        out[f"{width}x{height}"] = {"tile_added_mb": t, "fit_maps_added_mb": w, "ratio": w / max(t, 1e-9),
+                                    "tile_runs_mb": tile, "fit_maps_runs_mb": whole}  # fmt: skip
+        shutil.rmtree(folder)
+    return out
+
+
+def dask_rates(args, capture: Path, tmp: Path) -> dict:
+    """(d): in-process against LocalClusters of 1 and 2 workers, interleaved, medians."""
+    import distributed
+
+    texels = args.size * args.size
+    out: dict = {}
+    runs: dict[str, list[float]] = {"in_process": []}
+    for workers in (1, 2):
+        spec = {"n_workers": workers, "processes": True, "threads_per_worker": 1, "dashboard_address": None}
+        with distributed.LocalCluster(**spec) as cluster, distributed.Client(cluster) as client:
+            t0 = time.perf_counter()
+            maps_fit(capture, tmp / "dask", scheduler=client)  # every worker compiles here
+            out[f"first_run_{workers}_workers_s"] = time.perf_counter() - t0
+            key = f"{workers}_workers"
+            runs[key] = []
+            for _ in range(args.repeats):
+                runs["in_process"].append(maps_fit(capture, tmp / "inproc")[0])
+                runs[key].append(maps_fit(capture, tmp / "dask", scheduler=client)[0])
+    for key, ts in runs.items():
+        med = statistics.median(ts)
+        out[key] = {"median_s": med, "texels_per_s": texels / med, "runs_s": ts}
+    inproc = out["in_process"]["median_s"]
+    for workers in (1, 2):
+        out[f"{workers}_workers"]["rate_vs_in_process"] = inproc / out[f"{workers}_workers"]["median_s"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=int, default=1024, help="texels per side of the capture (a)-(b)")
     ap.add_argument("--images", type=int, default=64)
     ap.add_argument("--channels", type=int, choices=(1, 3), default=3)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--memory-sizes", type=int, nargs=2, default=(256, 1024), help="capture sides of (c)")
+    ap.add_argument(
+        "--geometry", choices=("design", "random"), default="design", help="the capture's directions"
+    )
+    ap.add_argument("--contrast-size", type=int, default=128, help="side of (b)'s random-pairs row (0: none)")
+    sizes = [(256, 256), (1024, 1024), (4096, 128)]
+    ap.add_argument("--memory-sizes", type=parse_size, nargs="+", default=sizes, help="(c): sides or WxH")
+    ap.add_argument("--memory-repeats", type=int, default=3)
+    ap.add_argument("--dask", action="store_true", help="run (d), the Dask path")
     ap.add_argument("--json", type=Path, default=Path("bench_maps.json"))
     ap.add_argument("--only-memory", action="store_true", help="run (c) alone")
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
@@ -190,6 +281,10 @@ def main() -> None:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    cache = tempfile.TemporaryDirectory(prefix="bench_maps_jax_cache_")
+    # a compilation cache, as the CLI has: fit_maps hands it to the Dask workers, so that a worker
+    # which did not run a tile of the warm-up loads the programs instead of compiling them in a timed run
+    jax.config.update("jax_compilation_cache_dir", cache.name)
 
     report: dict = {
         "machine": platform.processor() or platform.machine(),
@@ -199,33 +294,36 @@ def main() -> None:
         tmp = Path(tmp)
         if not args.only_memory:
             t0 = time.perf_counter()
-            truth = make_capture(tmp / "capture", args.size, args.images, args.channels, noise=0.02)
+            capture = tmp / "capture"
+            truth = make_capture(
+                capture, args.size, args.images, args.channels, noise=0.02, kind=args.geometry
+            )
             report["render_s"] = time.perf_counter() - t0
             texels = args.size * args.size
-            maps_fit(tmp / "capture", tmp / "warm")  # compiles every program the timed runs use
+            maps_fit(capture, tmp / "warm")  # compiles every program the timed runs use
             bare_t, maps_t, res = [], [], None
             for _ in range(args.repeats):
-                bare_t.append(bare_fit(tmp / "capture"))
-                t, res = maps_fit(tmp / "capture", tmp / "maps")
+                bare_t.append(bare_fit(capture))
+                t, res = maps_fit(capture, tmp / "maps")
                 maps_t.append(t)
             b, m = statistics.median(bare_t), statistics.median(maps_t)
             report["rate"] = {
                 "size": args.size, "images": args.images, "channels": args.channels,
-                "tile_texels": TILE_TEXELS,
+                "geometry": args.geometry, "tile_texels": TILE_TEXELS,
                 "bare_fit_batch_s": b, "fit_maps_s": m, "bare_runs_s": bare_t, "fit_maps_runs_s": maps_t,
                 "bare_texels_per_s": texels / b, "fit_maps_texels_per_s": texels / m, "rate_ratio": b / m,
             }  # fmt: skip
             report["accuracy"] = accuracy(res, truth)
-        mem = {}
-        for size in args.memory_sizes:
-            folder = tmp / f"mem{size}"
-            make_capture(folder, size, args.images, args.channels, noise=0.02)
-            tile = run_child("tile", folder, tmp / f"mem{size}_maps")
-            whole = run_child("maps", folder, tmp / f"mem{size}_maps")
-            mem[str(size)] = {"tile_added_mb": tile["added_mb"], "fit_maps_added_mb": whole["added_mb"],
-                              "ratio": whole["added_mb"] / max(tile["added_mb"], 1e-9)}  # fmt: skip
-            shutil.rmtree(folder)
-        report["memory"] = mem
+            if args.contrast_size:
+                folder = tmp / "random_pairs"
+                truth = make_capture(folder, args.contrast_size, 64, args.channels, noise=0.02, kind="random")
+                report["accuracy_random_pairs"] = {
+                    "size": args.contrast_size,
+                    **accuracy(maps_fit(folder, tmp / "random_maps")[1], truth),
+                }
+            if args.dask:
+                report["dask"] = dask_rates(args, capture, tmp)
+        report["memory"] = memory(args, tmp)
 
     if not args.only_memory:
         r, a = report["rate"], report["accuracy"]
@@ -239,15 +337,36 @@ def main() -> None:
         )
         print(f"{'fit_maps (read, fit, write)':34s}{r['fit_maps_s']:10.2f}{r['fit_maps_texels_per_s']:12.0f}")
         print(f"rate ratio fit_maps / bare: {r['rate_ratio']:.3f}  (goal >= 0.8)")
-        print(
-            f"accuracy (2 % noise): median |m err| {a['median_abs_error_m']:.5f} (goal < 0.005), "
-            f"median kd rel err {100 * a['median_rel_error_kd']:.2f} %, "
-            f"ks {100 * a['median_rel_error_ks']:.2f} % "
-            f"(goal < 2 %), converged {100 * a['converged_fraction']:.2f} % (goal >= 99 %)"
-        )
+        for key, label in (
+            ("accuracy", f"{args.geometry} capture"),
+            ("accuracy_random_pairs", "random pairs"),
+        ):
+            if key not in report:
+                continue
+            a = report[key]
+            goal = key == "accuracy"
+            print(
+                f"accuracy, {label} (2 % noise): median |m err| {a['median_abs_error_m']:.5f}"
+                f"{' (goal < 0.005)' if goal else ''}, "
+                f"median kd rel err {100 * a['median_rel_error_kd']:.2f} %, "
+                f"ks {100 * a['median_rel_error_ks']:.2f} %{' (goal < 2 %)' if goal else ''}, "
+                f"converged {100 * a['converged_fraction']:.2f} %{' (goal >= 99 %)' if goal else ''}; "
+                f"statuses {a['status_counts']}"
+            )
+        if "dask" in report:
+            d = report["dask"]
+            print(f"{'Dask LocalCluster':34s}{'s':>10s}{'texels/s':>12s}{'/ in-process':>14s}")
+            for key in ("in_process", "1_workers", "2_workers"):
+                v = d[key]
+                ratio = f"{v['rate_vs_in_process']:14.3f}" if "rate_vs_in_process" in v else ""
+                print(f"{key.replace('_', ' '):34s}{v['median_s']:10.2f}{v['texels_per_s']:12.0f}{ratio}")
+            print(
+                f"first runs (compiling on the workers): 1 worker {d['first_run_1_workers_s']:.1f} s, "
+                f"2 workers {d['first_run_2_workers_s']:.1f} s; goal: 2 workers >= 0.85 of in-process"
+            )
     for size, v in report["memory"].items():
         print(
-            f"peak memory added, {size} x {size}: fit_maps {v['fit_maps_added_mb']:.0f} MB, "
+            f"peak memory added, {size}: fit_maps {v['fit_maps_added_mb']:.0f} MB, "
             f"one tile's fit_batch {v['tile_added_mb']:.0f} MB, ratio {v['ratio']:.2f} (goal <= 2)"
         )
     args.json.write_text(json.dumps(report, indent=1))

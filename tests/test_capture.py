@@ -269,6 +269,35 @@ def test_exr_with_a_data_window_off_the_origin_and_one_channel_of_any_name(tmp_p
     np.testing.assert_array_equal(values[..., 0], images[:, 1:4].transpose(1, 2, 0))
 
 
+@pytest.mark.parametrize("compression", ["ZIP", "PIZ", "NO"])
+def test_exr_rows_read_across_chunks_equal_the_image_and_open_the_file_once_a_chunk(
+    tmp_path, monkeypatch, compression
+):
+    """Bands narrower than a chunk (16 lines for ZIP, 32 for PIZ, 1 uncompressed), in order and
+    out of it, give the lines written; in order, the file is opened about once per chunk read."""
+    import OpenEXR
+
+    from data_loaders import _exr
+
+    image = np.random.default_rng(8).uniform(0, 2, (40, 7, 3)).astype(np.float32)
+    header = {"compression": getattr(OpenEXR, f"{compression}_COMPRESSION"), "type": OpenEXR.scanlineimage}
+    path = tmp_path / "a.exr"
+    with OpenEXR.File(header, {"RGB": image}) as f:
+        f.write(str(path))
+    info = _exr.read_exr_header(path)
+    assert info.chunk_lines == {"ZIP": 16, "PIZ": 32, "NO": 1}[compression]
+    opens = []
+    real_open = _exr.EXRRowReader._open
+    monkeypatch.setattr(_exr.EXRRowReader, "_open", lambda self: opens.append(1) or real_open(self))
+    reader = _exr.EXRRowReader(path, info)
+    opens.clear()
+    bands = [reader.read(y, min(40, y + 3)) for y in range(0, 40, 3)]
+    np.testing.assert_array_equal(np.concatenate(bands), image)
+    assert len(opens) <= {"ZIP": 4, "PIZ": 3, "NO": 14}[compression]
+    for y0, y1 in [(30, 33), (2, 5), (15, 17), (39, 40), (0, 40), (5, 5)]:
+        np.testing.assert_array_equal(reader.read(y0, y1), image[y0:y1])
+
+
 def test_bands_decode_every_png_once(tmp_path, monkeypatch):
     """O(H): the rows decoded over all bands are H per image, not H^2 / (2 band)."""
     _write(tmp_path, "png16")

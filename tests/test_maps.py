@@ -51,6 +51,42 @@ def maps(capture, tmp_path_factory):
     return bf.fit_maps(capture[0], out, tile_texels=TILE)
 
 
+def test_the_reader_thread_holds_one_band_ahead_of_the_one_in_use():
+    """_prefetch(depth=1): while the consumer uses band k, at most band k + 1 has been read."""
+    import threading
+    import time
+
+    started, used = [], []
+    lock = threading.Lock()
+
+    def bands():
+        for k in range(8):
+            with lock:
+                started.append(k)
+            yield k
+
+    ahead = []
+    for k in fm._prefetch(bands()):
+        time.sleep(0.02)  # the consumer is slower than the reader: the reader would run ahead
+        with lock:
+            ahead.append(max(started) - k)
+        used.append(k)
+    assert used == list(range(8))
+    assert max(ahead) == 1  # overlapped (the next band was read meanwhile), and no further
+
+
+def test_prefetch_hands_the_readers_error_to_the_consumer():
+    def bands():
+        yield 0
+        raise ValueError("band 1 is unreadable")
+
+    got = []
+    with pytest.raises(ValueError, match="band 1 is unreadable"):
+        for k in fm._prefetch(bands()):
+            got.append(k)
+    assert got == [0]
+
+
 def test_maps_recover_the_maps_the_capture_was_rendered_from(capture, maps):
     _, (m, kd, ks) = capture
     status = maps.read("status")[..., 0]

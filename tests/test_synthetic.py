@@ -105,6 +105,31 @@ def test_merl_grid_pairs_are_above_the_horizon():
     np.testing.assert_allclose((wi * h).sum(1), (wo * h).sum(1), atol=1e-12)
 
 
+def test_half_diff_pairs_have_the_half_and_difference_angles_they_were_asked_for():
+    th, td = [0.0, 7.0, 33.0, 71.0], [5.0, 44.0, 80.0]
+    wi, wo = synthetic.half_diff_pairs(th, td)
+    assert wi.shape == wo.shape == (12, 3)
+    np.testing.assert_allclose(np.linalg.norm(wi, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(wo, axis=1), 1.0, atol=1e-12)
+    h = (wi + wo) / np.linalg.norm(wi + wo, axis=1, keepdims=True)
+    want_h, want_d = np.meshgrid(th, td, indexing="ij")
+    np.testing.assert_allclose(np.degrees(np.arccos(np.clip(h[:, 2], -1, 1))), want_h.ravel(), atol=1e-6)
+    np.testing.assert_allclose(np.degrees(np.arccos(np.sum(wi * h, axis=1))), want_d.ravel(), atol=1e-6)
+    # phi_d = 90 deg: cos theta_i = cos theta_o = cos theta_h cos theta_d (spherical right triangle)
+    want_cos = np.cos(np.radians(want_h)) * np.cos(np.radians(want_d))
+    np.testing.assert_allclose(wi[:, 2], want_cos.ravel(), atol=1e-12)
+    np.testing.assert_allclose(wo[:, 2], want_cos.ravel(), atol=1e-12)
+    wi64, _ = synthetic.half_diff_pairs()
+    assert wi64.shape == (64, 3)
+
+
+def test_half_diff_pairs_refuse_a_direction_below_the_horizon():
+    with pytest.raises(LoaderError, match=r"\(60, 40, 0\) deg puts a direction at or below the horizon"):
+        synthetic.half_diff_pairs([0, 60], [10, 40], phi_d_deg=0.0)
+    with pytest.raises(LoaderError, match="theta_d_deg"):
+        synthetic.half_diff_pairs([0], [90])
+
+
 def test_measure_without_noise_is_the_model():
     wi, wo = synthetic.cornell_geometry("embedded")
     t = synthetic.measure(lambert_plus_lobe, wi, wo, ["R", "G"], true_params={"kd": [0.3, 0.1]}, name="demo")

@@ -214,23 +214,30 @@ def _bands_to_fit(cap, rows: int, done: set) -> Iterator[tuple[int, int, np.ndar
 
 def _prefetch(items: Iterator, depth: int = 1) -> Iterator:
     """``items`` produced by a background thread up to ``depth`` ahead (reading and decoding
-    overlap the fit, which releases the GIL); its errors are raised here."""
-    q: queue.Queue = queue.Queue(maxsize=depth)
+    overlap the fit, which releases the GIL); its errors are raised here.
+
+    The thread starts an item only while fewer than ``depth`` wait unconsumed, so the item in
+    use and ``depth`` read ahead are all that is alive (a bounded queue alone lets the thread
+    hold one more, finished while it waits for a free slot): a slot is taken when an item is
+    started and given back when the consumer asks for the item after it."""
+    q: queue.Queue = queue.Queue()
+    slots = threading.Semaphore(depth + 1)
     stop = threading.Event()
     end = object()
 
     def produce() -> None:
         try:
-            for item in items:
-                while not stop.is_set():
-                    try:
-                        q.put((item, None), timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
+            it = iter(items)
+            while True:
+                while not slots.acquire(timeout=0.1):
+                    if stop.is_set():
+                        return
                 if stop.is_set():
                     return
-            q.put((end, None))
+                item = next(it, end)
+                q.put((item, None))
+                if item is end:
+                    return
         except BaseException as e:  # handed to the consumer
             q.put((end, e))
 
@@ -244,6 +251,8 @@ def _prefetch(items: Iterator, depth: int = 1) -> Iterator:
                     raise error
                 return
             yield item
+            del item  # the consumer is done with it: free before the next is read
+            slots.release()
     finally:
         stop.set()
         thread.join(timeout=5)
