@@ -85,7 +85,8 @@ class Capture:
     channels : tuple of str
         ``("R", "G", "B")`` or ``("Y",)``.
     kinds : tuple of str, length K
-        ``"exr"``, ``"png16"`` or ``"png8"`` per image (:data:`data_loaders._capture_images.KINDS`).
+        ``"exr"``, ``"png16"``, ``"png8"``, ``"tiff16"``, ``"tiff8"`` or ``"tiff_float"`` per image
+        (:data:`data_loaders._capture_images.KINDS`).
     lines : tuple of int, length K
         The table line of each image.
     headers : tuple of ImageHeader, length K
@@ -130,9 +131,10 @@ class Capture:
             False where the pixel is NaN, infinite or negative, or (8- and 16-bit images) at the
             top code value 255 or 65535, where the camera clipped. Counted in :meth:`summary`.
 
-        Any range may be asked for. An EXR is read by scanlines; a PNG is decoded from its top
-        down to ``y1`` (one zlib stream: there is no other way to row ``y0``), holding about one
-        band in memory. To read a whole texture, :meth:`bands` decodes each image once.
+        Any range may be asked for. An EXR is read by scanlines and a TIFF by the strips or tiles
+        that hold the rows; a PNG is decoded from its top down to ``y1`` (one zlib stream: there
+        is no other way to row ``y0``), holding about one band in memory. To read a whole texture,
+        :meth:`bands` decodes each image once.
         """
         if not (isinstance(y0, (int, np.integer)) and isinstance(y1, (int, np.integer))):
             raise LoaderError(f"rows {y0!r} to {y1!r}", expected="integer row numbers")
@@ -199,13 +201,13 @@ class Capture:
         """A few lines for humans: folder, size, image kinds, angle ranges, and the invalid values
         found in the rows read so far."""
         k, c = self.n_images, len(self.channels)
-        kinds = Counter(self.kinds)
+        kinds = Counter(h.describe() for h in self.headers)
         theta_i = np.degrees(np.arccos(np.clip(self.wi[:, 2], -1, 1)))
         theta_o = np.degrees(np.arccos(np.clip(self.wo[:, 2], -1, 1)))
         lines = [
             f"capture {self.folder}: {k} images of {self.width} x {self.height} texels (width x height), "
             f"channels {', '.join(self.channels)}",
-            "  images: " + ", ".join(f"{n} {KINDS[kind]}" for kind, n in sorted(kinds.items())),
+            "  images: " + ", ".join(f"{n} {label}" for label, n in sorted(kinds.items())),
             f"  light theta {_span(theta_i)} deg, view theta {_span(theta_o)} deg",
             f"  intensity {_span(self.intensity)}, exposure {_span(self.exposure)}",
         ]
@@ -244,6 +246,36 @@ def _describe(h: ImageHeader) -> str:
     return f"{h.width} x {h.height} pixels, {len(h.channels)} channel{'s' if len(h.channels) > 1 else ''}"
 
 
+def _decoding_warnings(table: Path, headers: list[ImageHeader]) -> list[str]:
+    """One message per kind of image that is 8-bit or not linear (:meth:`ImageHeader.describe`)."""
+    groups: dict[str, list[ImageHeader]] = {}
+    for h in headers:
+        eight = h.kind in ("png8", "tiff8")
+        if eight or not h.transfer.linear:
+            groups.setdefault(h.describe(), []).append(h)
+    out = []
+    for group in groups.values():
+        first, t = group[0], group[0].transfer
+        start = (
+            f"{table}: {len(group)} of {len(headers)} images are {KINDS[first.kind]} ({first.path.name} ...)"
+        )
+        if first.kind in ("png8", "tiff8"):
+            if t.linear:
+                why = "8 linear bits quantise the shadows coarsely (one code is 10 % of the value at code 10)"
+            else:
+                why = "8 bits quantise the values to about 2 % at mid-grey and coarser in the shadows"
+            out.append(
+                f"{start}, decoded {t.describe()} ({t.source}); {why}: 16-bit PNG or TIFF, or OpenEXR "
+                "keep the precision"
+            )
+        else:
+            out.append(
+                f"{start} with {t.source}, decoded {t.describe()}, not as linear values: if they hold "
+                "linear values, write them without that (or with gAMA 100000)"
+            )
+    return out
+
+
 def read_capture(folder: str | os.PathLike[str]) -> Capture:
     """Read a capture folder's table and its images' headers (no pixels).
 
@@ -261,14 +293,17 @@ def read_capture(folder: str | os.PathLike[str]) -> Capture:
     LoaderError
         For a missing folder or table, any bad entry of the table (it names the line and the
         column: :func:`data_loaders._capture_table.read_capture_table`), an image that is missing
-        (naming the table line) or that is not OpenEXR or 8/16-bit PNG, and images of different
+        (naming the table line) or that is not OpenEXR, 8/16-bit PNG or a TIFF of the kinds
+        :mod:`data_loaders.tiff` reads (naming the tag and its value), and images of different
         sizes or channels (naming both). Pixels that are NaN, negative or saturated are not an
         error: they come back as invalid from :meth:`Capture.read_rows`.
 
     Warns
     -----
     UserWarning
-        Once per call when any image is an 8-bit PNG: its sRGB codes quantise the values coarsely.
+        Once per call and kind of image for 8-bit images (PNG or TIFF: their codes quantise the
+        values coarsely) and for 16-bit PNGs whose colour chunks (cICP, iCCP, sRGB, gAMA) say
+        they are not linear, decoded with that transfer function (:mod:`data_loaders._transfer`).
     """
     p = Path(folder)
     if p.is_file() and p.suffix.lower() == ".csv":
@@ -310,16 +345,8 @@ def read_capture(folder: str | os.PathLike[str]) -> Capture:
         headers.append(h)
     light = directions_from_angles([r.light_theta for r in rows], [r.light_phi for r in rows], degrees=True)
     view = directions_from_angles([r.view_theta for r in rows], [r.view_phi for r in rows], degrees=True)
-    n8 = sum(h.kind == "png8" for h in headers)
-    if n8:
-        first8 = next(h for h in headers if h.kind == "png8")
-        warnings.warn(
-            f"{table}: {n8} of {len(rows)} images are 8-bit PNG ({first8.path.name} ...), decoded as sRGB; "
-            "8 bits quantise the values to about 2 % at mid-grey and coarser in the shadows: 16-bit PNG "
-            "or OpenEXR keep the precision",
-            UserWarning,
-            stacklevel=2,
-        )
+    for message in _decoding_warnings(table, headers):
+        warnings.warn(message, UserWarning, stacklevel=2)
     return Capture(
         folder=p,
         table=table,

@@ -32,6 +32,7 @@ from ._text import read_bytes
 from .errors import LoaderError
 
 __all__ = [
+    "COLOUR_CHUNKS",
     "FILTERS",
     "SIGNATURE",
     "PNGHeader",
@@ -40,6 +41,7 @@ __all__ = [
     "encode_png",
     "iter_chunks",
     "parse_ihdr",
+    "read_colour_chunks",
     "read_png",
     "read_png_header",
     "samples_from_bytes",
@@ -110,6 +112,36 @@ def read_png_header(path: str | os.PathLike[str]) -> PNGHeader:
     if len(head) < len(SIGNATURE) + 25 or head[12:16] != b"IHDR":
         raise LoaderError("PNG without an IHDR chunk first", path=p, expected="a complete PNG image")
     return parse_ihdr(head[16:29], p)
+
+
+#: The chunks that say how samples encode light (W3C PNG Third Edition, section 11.3.2).
+COLOUR_CHUNKS = (b"cICP", b"iCCP", b"sRGB", b"gAMA")
+
+
+def read_colour_chunks(path: str | os.PathLike[str]) -> dict[bytes, bytes]:
+    """The colour chunks (:data:`COLOUR_CHUNKS`) of a PNG file, type -> body: they precede the
+    image data (section 5.6), so only the chunks before the first IDAT are read, the others
+    skipped by their lengths."""
+    p = Path(path)
+    found: dict[bytes, bytes] = {}
+    with p.open("rb") as f:
+        f.seek(len(SIGNATURE))
+        while len(head := f.read(8)) == 8:
+            (length,) = struct.unpack(">I", head[:4])
+            kind = head[4:]
+            if kind in (b"IDAT", b"IEND"):
+                return found
+            if kind in COLOUR_CHUNKS and kind not in found:
+                body = f.read(length)
+                if len(body) != length:
+                    break
+                found[kind] = body
+                f.seek(4, os.SEEK_CUR)
+            else:
+                f.seek(length + 4, os.SEEK_CUR)
+    raise LoaderError(
+        "PNG ends before its image data (truncated file?)", path=p, expected="a complete PNG image"
+    )
 
 
 def iter_chunks(data: bytes, name: str | os.PathLike[str]) -> Iterator[tuple[bytes, bytes]]:

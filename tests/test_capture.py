@@ -550,7 +550,7 @@ def test_error_row_with_the_wrong_number_of_fields(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("name", "pattern"), [("a.tif", r"TIFF images are not read"), ("a.jpg", r"unknown image type '\.jpg'")]
+    ("name", "pattern"), [("a.tif", r"not a TIFF file \(it starts with b'\\x00"), ("a.jpg", r"unknown image type '\.jpg'")]
 )
 def test_error_image_kinds_not_read(tmp_path, name, pattern):
     rows = _good_rows(tmp_path)
@@ -625,7 +625,7 @@ def test_eight_bit_images_warn_once_per_capture(tmp_path):
     messages = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
     assert len(messages) == 1, messages
     assert re.search(r"p8/captures\.csv: 7 of 7 images are 8-bit PNG .*decoded as sRGB", messages[0])
-    assert "16-bit PNG or OpenEXR keep the precision" in messages[0]
+    assert "16-bit PNG or TIFF, or OpenEXR keep the precision" in messages[0]
 
 
 # --- the summary and the layering ----------------------------------------------------------
