@@ -102,7 +102,7 @@ _PHOTOMETRIC_NAMES = {
     0: "WhiteIsZero",
     3: "palette colour",
     4: "transparency mask",
-    5: "separated (CMYK)",
+    5: "CMYK (separated)",
     6: "YCbCr",
     8: "CIE L*a*b*",
     9: "ICC L*a*b*",
@@ -194,8 +194,8 @@ def _error(path: Path, problem: str, expected: str | None = None) -> LoaderError
 
 
 def _unsupported(path: Path, tag: int, value: int, names: dict[int, str], expected: str) -> LoaderError:
-    what = f" ({names[value]})" if value in names else ""
-    return _error(path, f"{_TAG_NAMES[tag]} {value}{what} (tag {tag}) is not read", expected)
+    what = f"{names[value]}, " if value in names else ""
+    return _error(path, f"{_TAG_NAMES[tag]} {value} ({what}tag {tag}) is not read", expected)
 
 
 def _parse(path: Path, head: bytes, size: int, read_at) -> TIFFInfo:

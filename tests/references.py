@@ -250,11 +250,14 @@ def ar1(phi: float, steps: int, walkers: int, ndim: int, rng: np.random.Generato
     return x
 
 
-def filtered_png(img: np.ndarray, kinds, *, idat_size: int | None = None, extra_chunk: bool = False) -> bytes:
+def filtered_png(
+    img: np.ndarray, kinds, *, idat_size: int | None = None, extra_chunk: bool = False, chunks=()
+) -> bytes:
     """A PNG of ``img`` (H, W, C) uint8 or uint16 with row y filtered by ``kinds[y % len(kinds)]``,
     written here byte by byte from the W3C PNG specification (section 9.2, the five filters), its
     zlib stream in IDAT chunks of ``idat_size`` bytes (default: one), with an ancillary tEXt chunk
-    before the data if ``extra_chunk``: a reference encoder for the decoders' tests."""
+    before the data if ``extra_chunk``, and the ``chunks`` given as ``(type, body)`` pairs (colour
+    chunks such as sRGB and gAMA) after IHDR: a reference encoder for the decoders' tests."""
     h, w, c = img.shape
     depth = 16 if img.dtype == np.uint16 else 8
     raw = img.astype(">u2").view(np.uint8).reshape(h, -1) if depth == 16 else img.reshape(h, -1)
@@ -287,6 +290,7 @@ def filtered_png(img: np.ndarray, kinds, *, idat_size: int | None = None, extra_
     parts = [b"\x89PNG\r\n\x1a\n", chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, colour, 0, 0, 0))]
     if extra_chunk:
         parts.append(chunk(b"tEXt", b"Comment\x00ancillary chunks before the data are skipped"))
+    parts += [chunk(kind, body) for kind, body in chunks]
     size = idat_size or len(data)
     parts += [chunk(b"IDAT", data[i : i + size]) for i in range(0, len(data), size)]
     parts.append(chunk(b"IEND", b""))
