@@ -126,10 +126,17 @@ def write_exr(path: str | os.PathLike[str], image: np.ndarray) -> None:
     """Write float32 ``(H, W, 3)`` as R, G, B or ``(H, W, 1)`` as Y (ZIP, scanlines), replacing ``path``.
 
     Written to a temporary name beside ``path`` and renamed, so that a reader never sees half a file.
+    The one whole-image EXR writer: ``brdf_fit.lighting`` writes its EXR images with it (adding its
+    refusal to replace a file unasked); the maps' band writer (``brdf_fit.maps``) is another job,
+    scanlines written a band at a time.
     """
     oexr = _openexr(path)
     img = np.ascontiguousarray(image, dtype=np.float32)
     p = Path(path)
+    if img.ndim != 3 or img.shape[2] not in (1, 3):
+        raise LoaderError(
+            f"an image of shape {img.shape}", path=p, expected="(H, W, 3) or (H, W, 1) float pixels"
+        )
     tmp = p.with_name(f".{p.name}.tmp.exr")
     channels = {"RGB": img} if img.shape[2] == 3 else {"Y": np.ascontiguousarray(img[..., 0])}
     header = {"compression": oexr.ZIP_COMPRESSION, "type": oexr.scanlineimage}

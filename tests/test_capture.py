@@ -550,7 +550,8 @@ def test_error_row_with_the_wrong_number_of_fields(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("name", "pattern"), [("a.tif", r"not a TIFF file \(it starts with b'\\x00"), ("a.jpg", r"unknown image type '\.jpg'")]
+    ("name", "pattern"),
+    [("a.tif", r"not a TIFF file \(it starts with b'\\x00"), ("a.jpg", r"unknown image type '\.jpg'")],
 )
 def test_error_image_kinds_not_read(tmp_path, name, pattern):
     rows = _good_rows(tmp_path)

@@ -26,7 +26,7 @@ import numpy as np
 
 from brdf_fit._errors import BRDFFitError
 from brdf_fit._optional import require
-from brdf_fit.io import atomic_write_bytes, encode_png, read_input_bytes, require_file
+from brdf_fit.io import atomic_write_bytes, atomic_writer, encode_png, read_input_bytes, require_file
 from brdf_fit.lighting._layout import cube_to_strip, equirect_to_cube, strip_to_cube
 
 __all__ = [
@@ -205,23 +205,25 @@ def read_exr(path: str | os.PathLike) -> np.ndarray:
 
 
 def write_exr(path: str | os.PathLike, image: np.ndarray, *, force: bool = False) -> Path:
-    """Write float32 ``(H, W, 3)`` as RGB or ``(H, W, 1)`` as ``Y`` (ZIP compression), atomically."""
+    """Write float32 ``(H, W, 3)`` as RGB or ``(H, W, 1)`` as ``Y`` (ZIP compression), atomically.
+
+    The file is :func:`data_loaders._exr.write_exr`'s (the writer of synthetic captures), written
+    to :func:`brdf_fit.io.atomic_writer`'s temporary name, which refuses an existing ``path``
+    without ``force``; its :class:`~data_loaders.LoaderError` becomes a :class:`BRDFFitError`.
+    """
+    from data_loaders._exr import write_exr as _write_exr
+    from data_loaders.errors import LoaderError
+
     img = np.asarray(image, dtype=np.float32)
     if img.ndim != 3 or img.shape[2] not in (1, 3):
         raise BRDFFitError(f"write_exr: expected an (H, W, 1 or 3) image, got shape {img.shape}")
-    oexr = _openexr(path)
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.exr")
-    channels = (
-        {"RGB": np.ascontiguousarray(img)} if img.shape[2] == 3 else {"Y": np.ascontiguousarray(img[..., 0])}
-    )
-    header = {"compression": oexr.ZIP_COMPRESSION, "type": oexr.scanlineimage}
-    with oexr.File(header, channels) as f:
-        f.write(str(tmp))
-    try:
-        return atomic_write_bytes(path, tmp.read_bytes(), force=force)
-    finally:
-        tmp.unlink(missing_ok=True)
+    _openexr(path)  # brdf_fit's message for the missing extra, before any file is made
+    with atomic_writer(path, force=force) as tmp:
+        try:
+            _write_exr(tmp, img)
+        except LoaderError as e:
+            raise BRDFFitError(str(e)) from None
+    return Path(path)
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
