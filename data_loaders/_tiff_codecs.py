@@ -41,8 +41,9 @@ import numpy as np
 
 __all__ = ["DECOMPRESSORS", "undo_float_predictor", "undo_horizontal_predictor"]
 
-#: Decompressed bytes a piece holds at most (zlib's cap per call).
-PIECE_SIZE = 1 << 20
+#: Decompressed bytes a piece holds at most (but one LZW string), so that a strip or tile holds
+#: about this much beyond the rows asked for.
+PIECE_SIZE = 1 << 16
 
 _CLEAR, _EOI = 256, 257
 _MAX_CODES = 4096  # 12-bit codes
@@ -96,11 +97,20 @@ def packbits(pieces: Iterable[bytes]) -> Iterator[bytes]:
             yield bytes(out)
 
 
+def _widths(n: int) -> np.ndarray:
+    """Bit widths of codes ``0 .. n - 1`` after a Clear: code ``j`` is read after ``j - 1``
+    entries were added to the 258 of a cleared table (the first code adds none)."""
+    table = np.minimum(258 + np.maximum(np.arange(n) - 1, 0), _MAX_CODES)
+    return (9 + (table >= 511) + (table >= 1023) + (table >= 2047)).astype(np.int64)
+
+
+_WIDTHS = _widths(2 * _MAX_CODES)  # from code 4096 on, all 12 bits
+
+
 def _code_widths(done: int, n: int) -> np.ndarray:
-    """Bit widths of the next ``n`` codes after ``done`` codes since the last Clear: code ``j``
-    (from 0) is read after ``j - 1`` entries were added to the 258 of a cleared table."""
-    table = np.minimum(258 + np.maximum(np.arange(done, done + n) - 1, 0), _MAX_CODES)
-    return 9 + (table >= 511) + (table >= 1023) + (table >= 2047)
+    """Bit widths of the next ``n`` (at most 4096) codes after ``done`` codes since the last Clear."""
+    start = min(done, _MAX_CODES)
+    return _WIDTHS[start : start + n]
 
 
 def _cut_codes(buf: np.ndarray, bit: int, widths: np.ndarray, bits_in: int) -> tuple[np.ndarray, np.ndarray]:
@@ -116,9 +126,10 @@ def _cut_codes(buf: np.ndarray, bit: int, widths: np.ndarray, bits_in: int) -> t
     return codes, ends
 
 
-def _lzw_strings(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The bytes that the codes of one table (from a Clear to the next) stand for, and where each
-    code's string starts in them.
+def _lzw_strings(codes: np.ndarray, first_new: int, budget: int) -> tuple[bytes, int]:
+    """The bytes that codes ``first_new ..`` of one table (the codes from a Clear on, none of them
+    Clear or EndOfInformation) stand for: as many codes ``m`` (at least one) as make at most
+    ``budget`` bytes, and ``m``.
 
     Code ``j`` after a Clear adds entry ``258 + j - 1``: the string of code ``j - 1`` followed by
     the first byte of the string of code ``j``. So the string of code ``i`` is a literal byte
@@ -149,15 +160,18 @@ def _lzw_strings(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         jump = higher
     first = codes[jump]  # the root's literal byte
     last = np.where(literal, codes, first[np.minimum(parent + 1, n - 1)])
-    length = depth + 1
-    starts = np.concatenate([[0], np.cumsum(length)])
-    owner = np.repeat(i, length)
-    levels = starts[owner + 1] - 1 - np.arange(starts[-1])  # how far each byte's node is above owner
+    length = depth[first_new:] + 1
+    ends = np.cumsum(length)
+    m = max(1, int(np.searchsorted(ends, budget, side="right")))
+    length = length[:m]
+    owner = np.repeat(i[first_new : first_new + m], length)
+    # how many levels above its owner's node each byte's node is: the last byte is the owner's
+    levels = np.repeat(np.cumsum(length), length) - 1 - np.arange(owner.size)
     node, ancestor = owner, parent  # ancestor: 2**b levels up at pass b
     for b in range(int(levels.max(initial=0)).bit_length()):
         node = np.where((levels >> b) & 1 == 1, ancestor[node], node)
         ancestor = ancestor[ancestor]
-    return last[node].astype(np.uint8), starts
+    return last[node].astype(np.uint8).tobytes(), m
 
 
 def lzw(pieces: Iterable[bytes]) -> Iterator[bytes]:
@@ -173,29 +187,25 @@ def lzw(pieces: Iterable[bytes]) -> Iterator[bytes]:
             pending = pending[bit >> 3 :] + piece
             bit &= 7
         buf = np.frombuffer(pending + b"\x00\x00\x00", dtype=np.uint8)
-        out: list[bytes] = []
         while True:
             codes, ends = _cut_codes(buf, bit, _code_widths(done, _MAX_CODES), 8 * len(pending))
             if codes.size == 0:
                 break
+            if codes[0] == _CLEAR:
+                table_codes, done, bit = table_codes[:0], 0, int(ends[0])
+                continue
+            if codes[0] == _EOI:
+                return
             stop = np.flatnonzero((codes == _CLEAR) | (codes == _EOI))
             run = codes[: stop[0]] if stop.size else codes
-            if run.size:
-                strings, starts = _lzw_strings(np.concatenate([table_codes, run]))
-                out.append(strings[starts[table_codes.size] :].tobytes())
-                table_codes = np.concatenate([table_codes, run])[: _MAX_CODES - 257]
-                done += run.size
-            if not stop.size:
-                bit = int(ends[-1])
-                continue
-            bit = int(ends[stop[0]])
-            if codes[stop[0]] == _EOI:
-                if out:
-                    yield b"".join(out)
-                return
-            table_codes, done = table_codes[:0], 0
-        if out:
-            yield b"".join(out)
+            # the run's strings, a piece at a time: a run of long strings can stand for megabytes
+            strings, m = _lzw_strings(np.concatenate([table_codes, run]), table_codes.size, PIECE_SIZE)
+            yield strings
+            table_codes = np.concatenate([table_codes, run[:m]])[: _MAX_CODES - 257]
+            done += m
+            bit = int(ends[m - 1])
+            if m == run.size and stop.size and codes[m] == _CLEAR:  # the Clear that ends the run
+                table_codes, done, bit = table_codes[:0], 0, int(ends[m])
         if piece is None:
             return  # no EndOfInformation code: the reader says whether rows are missing
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import re
 import struct
+import tracemalloc
 import warnings
 
 import numpy as np
@@ -166,6 +167,32 @@ def test_a_single_strip_is_decoded_only_down_to_the_rows_asked_for(tmp_path, mon
         np.testing.assert_array_equal(r.read(0, 20)[..., 0], img[:20])
         with pytest.raises(LoaderError, match=r"strip 0: corrupt Deflate data"):
             r.read(20, 200)
+
+
+def test_bands_of_one_big_strip_or_of_tiles_hold_about_a_band(tmp_path):
+    """Bands of 8 rows of a 2.3 MB image in one strip (or in tiles): the traced peak stays a
+    fraction of the image, so a strip is decoded only a piece beyond the rows asked for."""
+    h, w = 3000, 128
+    img = np.random.default_rng(2).integers(0, 65535, size=(h, w, 3)).astype(np.uint16)
+    cases = [
+        (None, {}, 5),
+        ("zlib", {}, 5),
+        ("packbits", {}, 5),
+        ("zlib", {"tile": (64, 64)}, 5),
+        ("lzw", {}, 2),
+    ]
+    for compression, layout, fraction in cases:
+        path = tmp_path / "tall.tif"
+        tifffile.imwrite(path, img, compression=compression, **({"rowsperstrip": h} | layout))
+        tracemalloc.start()
+        try:
+            with TIFFRowReader(path) as r:
+                for y in range(0, h, 8):
+                    assert r.read(y, y + 8)[0, 0, 0] == img[y, 0, 0]
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        assert peak < img.nbytes / fraction, (compression, layout, peak)
 
 
 # --- errors ----------------------------------------------------------------------------------
