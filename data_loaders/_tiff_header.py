@@ -9,7 +9,7 @@ References
 ----------
 - Adobe Systems 1992. *TIFF Revision 6.0*, sections 2 ("TIFF Structure": header, IFD, field
   types), 8 ("Baseline Field Reference Guide"), 14 (Predictor), 15 ("Tiled Images"), 18
-  (ExtraSamples) and 19 (SampleFormat).
+  (associated alpha) and 19 (SampleFormat).
 """
 
 from __future__ import annotations

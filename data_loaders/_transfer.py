@@ -1,15 +1,15 @@
 """How the integer codes of a PNG map to linear values: the transfer function its colour chunks give.
 
 A PNG says how its samples encode light with, from the highest precedence down (W3C PNG Third
-Edition, section 11.3.2 "Colour space information" and its precedence table):
+Edition, section 11.3.3 "Colour space information" and its precedence of the chunks):
 
-- ``cICP`` (section 11.3.2.6): ITU-T H.273 code points; transfer characteristics 8 (linear)
-  and 13 (the sRGB function) are decoded, others (PQ, HLG, BT.709 ...) are an error;
-- ``iCCP`` (section 11.3.2.3): an ICC profile, whose tone curves (``rTRC``, ``gTRC``, ``bTRC``,
-  or ``kTRC`` for grey; ICC.1:2022 sections 10.6 ``curveType`` and 10.18
-  ``parametricCurveType``) are applied per channel; a profile without them is an error;
-- ``sRGB`` (section 11.3.2.5): the sRGB function of IEC 61966-2-1;
-- ``gAMA`` (section 11.3.2.2): ``sample = linear ** gamma`` with ``gamma = value / 100000``,
+- ``cICP`` (new in the Third Edition): ITU-T H.273 code points; transfer characteristics 8
+  (linear) and 13 (the sRGB function) are decoded, others (PQ, HLG, BT.709 ...) are an error;
+- ``iCCP`` (section 11.3.3.3): an ICC profile, whose tone curves (``rTRC``, ``gTRC``, ``bTRC``,
+  or ``kTRC`` for grey; ICC.1:2022 clause 10, ``curveType`` and ``parametricCurveType``) are
+  applied per channel; a profile without them is an error;
+- ``sRGB`` (section 11.3.3.5): the sRGB function of IEC 61966-2-1;
+- ``gAMA`` (section 11.3.3.2): ``sample = linear ** gamma`` with ``gamma = value / 100000``,
   so ``linear = sample ** (100000 / value)``; 100000 is linear.
 
 Without any of them, a 16-bit PNG is read as linear and an 8-bit PNG as sRGB (what cameras and
@@ -18,11 +18,11 @@ converted: a capture's channels are taken as the camera's.
 
 References
 ----------
-- W3C 2025. *Portable Network Graphics (PNG) Specification (Third Edition)*, section 11.3.2.
+- W3C 2025. *Portable Network Graphics (PNG) Specification (Third Edition)*, section 11.3.3.
 - ITU-T 2021. Recommendation H.273, "Coding-independent code points for video signal type
   identification", table 3 (transfer characteristics).
-- International Color Consortium 2022. ICC.1:2022 (profile version 4.4), sections 7.2 (header),
-  7.3 (tag table), 10.6 and 10.18.
+- International Color Consortium 2022. ICC.1:2022 (profile version 4.4), clause 7 (header and
+  tag table) and clause 10 (``curveType``, ``parametricCurveType``).
 - IEC 61966-2-1:1999, section 5.2.
 """
 
@@ -144,7 +144,7 @@ def _icc_transfer(body: bytes, grey: bool) -> Transfer:
 
 
 def _icc_curves(profile: bytes, grey: bool) -> tuple | None:
-    """The tone curves of an ICC profile, ``None`` where it has none (ICC.1 sections 7.3, 10)."""
+    """The tone curves of an ICC profile, ``None`` where it has none (ICC.1 clauses 7 and 10)."""
     (count,) = struct.unpack_from(">I", profile, 128)
     tags = {}
     for i in range(count):
@@ -177,7 +177,7 @@ def _icc_curve_data(data: bytes) -> tuple:
 
 
 def _icc_curve(curve: tuple, x: np.ndarray) -> np.ndarray:
-    """An ICC tone curve at device values ``x`` in [0, 1] (ICC.1 sections 10.6 and 10.18)."""
+    """An ICC tone curve at device values ``x`` in [0, 1] (ICC.1 clause 10)."""
     if curve[0] == "curv":
         table = curve[1]
         if not table:

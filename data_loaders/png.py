@@ -114,7 +114,7 @@ def read_png_header(path: str | os.PathLike[str]) -> PNGHeader:
     return parse_ihdr(head[16:29], p)
 
 
-#: The chunks that say how samples encode light (W3C PNG Third Edition, section 11.3.2).
+#: The chunks that say how samples encode light (W3C PNG Third Edition, section 11.3.3).
 COLOUR_CHUNKS = (b"cICP", b"iCCP", b"sRGB", b"gAMA")
 
 

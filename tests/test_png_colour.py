@@ -1,7 +1,7 @@
 """PNG colour chunks in captures: cICP, iCCP, sRGB and gAMA decide how the codes are decoded.
 
 The PNGs are written by the reference encoder of tests/references.py with the chunks built here
-from the W3C PNG specification (Third Edition, section 11.3.2) and ICC profiles built here from
+from the W3C PNG specification (Third Edition, section 11.3.3) and ICC profiles built here from
 ICC.1:2022 (header, tag table, ``curv`` and ``para`` tone curves); the expected values come from
 the transfer functions written out below (IEC 61966-2-1 for sRGB), not from the reader.
 """
