@@ -19,8 +19,9 @@ its view range are kept.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
@@ -37,10 +38,14 @@ from brdf_fit.physics import CookTorrance
 __all__ = [
     "GAIN_RANGE",
     "ROUGHNESS_RANGE",
+    "LogMetric",
+    "best_gain",
     "conversion_errors",
     "conversion_grid",
     "conversion_text",
     "fitted_values",
+    "fitted_values_batch",
+    "gain_bounds",
     "judge",
     "log_rms",
     "search_log",
@@ -77,62 +82,174 @@ def conversion_grid(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 
 def fitted_values(plan: Plan, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
     """The plan's fitted BRDF (``plan.model``, float64) at ``(wi, wo)``, shape (N, 3), 1/sr, no cosine."""
+    return fitted_values_batch([plan.model], wi, wo)[0]
+
+
+def fitted_values_batch(models: Sequence[CookTorrance], wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+    """Each fitted model's BRDF (float64) at ``(wi, wo)``, shape (B, N, 3) (one channel as grey): one
+    evaluation for all models of the same form (Fresnel, coating, geometry, channels)."""
+    out = np.empty((len(models), len(wi), 3))
+    groups: dict[tuple, list[int]] = {}
+    for i, m in enumerate(models):
+        groups.setdefault((m.fresnel, m.coated, m.geometry, m.n_channels), []).append(i)
     with jax.enable_x64(True):
-        m = plan.model
-        fitted = CookTorrance(
-            m=float(m.m),
-            kd=np.asarray(m.kd, float),
-            ks=np.asarray(m.ks, float),
-            n=float(m.n),
-            fresnel=m.fresnel,
-            coated=m.coated,
-            geometry=m.geometry,
-            k=float(m.k),
-        )
-        f = np.asarray(fitted(jnp.asarray(wi), jnp.asarray(wo)), dtype=float)
-    return np.broadcast_to(f, (len(wi), 3)) if f.shape[-1] == 1 else f
+        for (fresnel, coated, geometry, _), rows in groups.items():
+            group = [models[i] for i in rows]
+            m, n, k = (jnp.asarray([float(getattr(x, a)) for x in group]) for a in ("m", "n", "k"))
+            kd = jnp.asarray(np.stack([np.asarray(x.kd, float) for x in group]))
+            ks = jnp.asarray(np.stack([np.asarray(x.ks, float) for x in group]))
+            f = np.asarray(_batch_brdf(fresnel, coated, geometry)(m, kd, ks, n, k, wi, wo), dtype=float)
+            out[rows] = np.broadcast_to(f, (len(rows), len(wi), 3))
+    return out
 
 
-def log_rms(f: np.ndarray, target: np.ndarray, cos_i: np.ndarray) -> float:
-    """RMS of ``ln(1 + f cos_i) - ln(1 + target cos_i)`` over all samples and channels (unitless):
-    the fits' log metric, :func:`brdf_fit.fitting.log_residuals` (Löw et al. 2012), in float64."""
-    with jax.enable_x64(True):
-        r = np.asarray(
-            _log_residuals64(
-                np.asarray(f, float), np.asarray(target, float), np.asarray(cos_i, float).reshape(-1)
-            )
-        )
-    return float(np.sqrt(np.mean(r * r)))
+@functools.cache
+def _batch_brdf(fresnel: str, coated: bool, geometry: str) -> Callable[..., jax.Array]:
+    def one(m, kd, ks, n, k, wi, wo):
+        model = CookTorrance(m=m, kd=kd, ks=ks, n=n, fresnel=fresnel, coated=coated, geometry=geometry, k=k)
+        return model(wi, wo)
+
+    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None, None)))
 
 
-_log_residuals64 = jax.jit(log_residuals)
+def log_rms(f: np.ndarray, target: np.ndarray, cos_i: np.ndarray) -> Any:
+    """RMS of ``ln(1 + f cos_i) - ln(1 + target cos_i)`` over the samples and channels (unitless):
+    the fits' log metric, :func:`brdf_fit.fitting.log_residuals` (Löw et al. 2012), in float64.
+    A float for ``(N, C)`` values; for a batch ``(B, N, C)``, one value per material, shape (B,)."""
+    return LogMetric(target, cos_i).rms(f)
+
+
+class LogMetric:
+    """:func:`log_rms` against fixed ``target`` values (``(N, C)`` or a batch ``(B, N, C)``) at
+    ``cos_i`` (N,): ``ln(1 + target cos_i)`` is computed once for the many trial values of a search
+    (:func:`brdf_fit.fitting.log_residuals` against 0 is ``ln(1 + f cos_i)`` itself, exactly)."""
+
+    def __init__(self, target: np.ndarray, cos_i: np.ndarray):
+        self.cos_i = np.asarray(cos_i, float).reshape(-1)
+        with jax.enable_x64(True):
+            self._ln_target = _ln1p_cos(np.asarray(target, float), self.cos_i)
+
+    def rms(self, f: np.ndarray) -> Any:
+        """The metric of ``f`` (shape of the target, or a batch of it broadcasting against it)."""
+        with jax.enable_x64(True):
+            r = np.asarray(_rms_of(np.asarray(f, float), self._ln_target, self.cos_i))
+        return float(r) if r.ndim == 0 else r
+
+    def gain_slopes(
+        self, g: np.ndarray, spec: np.ndarray, diffuse: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(sum r J, sum J^2)`` per material of the residuals ``r`` of ``g spec + diffuse`` (batch
+        (B, N, C), g (B,)) and their derivatives ``J = dr/dg``: the gradient and the Gauss-Newton
+        curvature of half the sum of squares."""
+        with jax.enable_x64(True):
+            a, b = _gain_slopes(np.asarray(g, float), spec, diffuse, self._ln_target, self.cos_i)
+        return np.asarray(a), np.asarray(b)
+
+
+@jax.jit
+def _ln1p_cos(f, cos_i):
+    return log_residuals(f, jnp.zeros((), f.dtype), cos_i)
+
+
+@jax.jit
+def _gain_slopes(g, spec, diffuse, ln_target, cos_i):
+    def residuals(g):
+        return _ln1p_cos(g[:, None, None] * spec + diffuse, cos_i) - ln_target
+
+    r, j = jax.jvp(residuals, (g,), (jnp.ones_like(g),))
+    return jnp.sum(r * j, axis=(-2, -1)), jnp.sum(j * j, axis=(-2, -1))
+
+
+@jax.jit
+def _rms_of(f, ln_target, cos_i):
+    r = _ln1p_cos(f, cos_i) - ln_target
+    return jnp.sqrt(jnp.mean(r * r, axis=(-2, -1)))
 
 
 def search_log(
-    cost: Callable[[float], float], bounds: tuple[float, float], *, scan: int = 61, steps: int = 40
-) -> tuple[float, float]:
-    """``(x, cost(x))`` minimising ``cost`` over ``bounds`` (both > 0), for a roughness or a gain: a
-    ``scan``-point scan in log x, then ``steps`` golden-section steps around the best sample (the
-    cost is smooth but need not be convex over the whole range, hence the scan)."""
-    lo, hi = math.log(bounds[0]), math.log(bounds[1])
-    xs = np.linspace(lo, hi, scan)
-    cs = [cost(math.exp(x)) for x in xs]
-    k = int(np.argmin(cs))
-    a, b = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
+    cost: Callable[[np.ndarray], np.ndarray],
+    bounds: tuple[Any, Any],
+    *,
+    batch: int | None = None,
+    scan: int = 61,
+    steps: int = 40,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, cost(x))``, each shape (B,), minimising each material's ``cost`` over ``bounds`` (both
+    > 0; floats, or arrays (B,) of bounds per material), for a roughness or a gain: a ``scan``-point
+    scan in log x, then ``steps`` golden-section steps around the best sample (the cost is smooth
+    but need not be convex over the whole range, hence the scan). ``cost`` maps x of shape (B,)
+    to the B materials' costs; B is ``batch``, else the length of array bounds, else 1. One
+    material's search is the same whatever the batch it is searched in."""
+    lo, hi = (np.log(np.asarray(b, float)) for b in bounds)
+    size = batch if batch is not None else max(lo.size, hi.size)
+    lo, hi = np.broadcast_to(lo, (size,)), np.broadcast_to(hi, (size,))
+    rows = np.arange(size)
+    xs = np.linspace(lo, hi, scan, axis=-1)  # (B, scan)
+    cs = np.stack([np.asarray(cost(np.exp(xs[:, j])), float) for j in range(scan)], axis=-1)
+    k = np.argmin(cs, axis=-1)
+    a, b = xs[rows, np.maximum(k - 1, 0)], xs[rows, np.minimum(k + 1, scan - 1)]
     gr = (math.sqrt(5.0) - 1.0) / 2.0
     x1, x2 = b - gr * (b - a), a + gr * (b - a)
-    f1, f2 = cost(math.exp(x1)), cost(math.exp(x2))
+    f1, f2 = np.asarray(cost(np.exp(x1)), float), np.asarray(cost(np.exp(x2)), float)
     for _ in range(steps):
-        if f1 <= f2:
-            b, x2, f2 = x2, x1, f1
-            x1 = b - gr * (b - a)
-            f1 = cost(math.exp(x1))
-        else:
-            a, x1, f1 = x1, x2, f2
-            x2 = a + gr * (b - a)
-            f2 = cost(math.exp(x2))
-    best = min([(cs[k], xs[k]), (f1, x1), (f2, x2)])
-    return math.exp(best[1]), float(best[0])
+        # f1 <= f2: the minimum lies in [a, x2], where x1 becomes x2 and a new x1 is tried; else in
+        # [x1, b], where x2 becomes x1 and a new x2 is tried
+        left = f1 <= f2
+        b, a = np.where(left, x2, b), np.where(left, a, x1)
+        kept_x, kept_f = np.where(left, x1, x2), np.where(left, f1, f2)
+        new = np.where(left, b - gr * (b - a), a + gr * (b - a))
+        f_new = np.asarray(cost(np.exp(new)), float)
+        x1, f1 = np.where(left, new, kept_x), np.where(left, f_new, kept_f)
+        x2, f2 = np.where(left, kept_x, new), np.where(left, kept_f, f_new)
+    candidates_x = np.stack([xs[rows, k], x1, x2], axis=-1)
+    candidates_f = np.stack([cs[rows, k], f1, f2], axis=-1)
+    # the smallest cost, ties to the smallest x
+    best = np.lexsort((candidates_x, candidates_f), axis=-1)[:, 0]
+    return np.exp(candidates_x[rows, best]), candidates_f[rows, best]
+
+
+def gain_bounds(k_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The range of the gain g on Ks per material (:data:`GAIN_RANGE`), with ``g Ks <= 1`` where
+    ``max Ks = k_max`` allows (a lobe colour above 1 would need a weight that changes the shape of
+    the Fresnel curve: :mod:`.materialx`); 1 alone where ``max Ks > 1``."""
+    k_max = np.asarray(k_max, float)
+    safe = np.where(k_max > 0, k_max, 1.0)
+    hi = np.where((k_max > 0) & (k_max <= 1), np.minimum(GAIN_RANGE[1], 1.0 / safe), 1.0)
+    return np.full_like(hi, GAIN_RANGE[0]), hi
+
+
+def best_gain(
+    metric: LogMetric,
+    spec: np.ndarray,
+    diffuse: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray],
+    *,
+    steps: int = 30,
+    tol: float = 1e-10,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(g, cost)`` per material (shape (B,)): the gain g within ``bounds`` on the specular lobe
+    ``spec`` (B, N, 3) that minimises ``metric.rms(g spec + diffuse)``, for fixed lobes (the MaterialX
+    conversions' gain, fitted for each roughness tried). A material without a specular lobe (0
+    everywhere) keeps g = 1.
+
+    Gauss-Newton on the log residuals, which are smooth and rise with g (the Jacobian from
+    :func:`jax.jvp` of the metric itself), each step kept within the bounds, from g = 1 (clipped);
+    the residuals' curvature is small against their slope here (|r| ~ 0.05), so a step is close
+    to Newton's and about five reach ``tol`` (relative) from the start."""
+    spec, diffuse = np.asarray(spec, float), np.asarray(diffuse, float)
+    specular = np.any(spec > 0, axis=(-2, -1))
+    lo, hi = (np.broadcast_to(np.asarray(b, float), specular.shape) for b in bounds)
+    g = np.where(specular, np.clip(1.0, lo, hi), 1.0)
+    if np.any(specular):
+        for _ in range(steps):
+            slope, curvature = metric.gain_slopes(g, spec, diffuse)
+            step = np.where(specular & (curvature > 0), slope / np.where(curvature > 0, curvature, 1.0), 0.0)
+            new = np.clip(g - step, lo, hi)
+            done = np.abs(new - g) <= tol * g
+            g = np.where(specular, new, 1.0)
+            if np.all(done):
+                break
+    return g, metric.rms(g[:, None, None] * spec + diffuse)
 
 
 def conversion_errors(f: np.ndarray, target: np.ndarray) -> tuple[float, float]:

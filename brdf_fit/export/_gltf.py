@@ -36,6 +36,7 @@ OpenPBR targets.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,11 +46,11 @@ import numpy as np
 from brdf_fit.export._colour import colour_handling, in_rec709
 from brdf_fit.export._conversion import (
     ROUGHNESS_RANGE,
+    LogMetric,
     conversion_errors,
     conversion_grid,
-    fitted_values,
+    fitted_values_batch,
     judge,
-    log_rms,
     search_log,
 )
 from brdf_fit.export._plan import Plan
@@ -61,6 +62,7 @@ __all__ = [
     "conversion_grid",
     "gltf_brdf",
     "gltf_conversion",
+    "gltf_conversions",
     "gltf_document",
     "gltf_metal_brdf",
     "write_gltf",
@@ -102,25 +104,31 @@ class GltfConversion:
 def gltf_brdf(
     wi: np.ndarray,
     wo: np.ndarray,
-    roughness: float,
-    base_color,
-    ior: float,
-    specular_factor: float,
-    specular_color,
+    roughness: Any,
+    base_color: Any,
+    ior: Any,
+    specular_factor: Any,
+    specular_color: Any,
 ) -> np.ndarray:
-    """glTF 2.0's dielectric BRDF (module doc) in NumPy float64, shape (N, 3), no cosine."""
+    """glTF 2.0's dielectric BRDF (module doc) in NumPy float64, shape (N, 3), no cosine. A batch of
+    B materials (``roughness``, ``ior``, ``specular_factor`` of shape (B,), the colours (B, 3)) gives
+    shape (B, N, 3)."""
     dv, vh, valid = _ggx_lobe(np.asarray(wi, float), np.asarray(wo, float), roughness)
+    ior = np.asarray(ior, float)[..., None]
     f0 = np.minimum(r0_from_ior(1.0, ior) * np.asarray(specular_color, float), 1.0)
-    fr = fresnel_schlick(vh[:, None], f0[None, :], xp=np)
-    diffuse = (
-        (1.0 - specular_factor * np.max(fr, axis=-1, keepdims=True)) * np.asarray(base_color, float) / np.pi
-    )
-    out = diffuse + specular_factor * fr * dv[:, None]
+    fr = fresnel_schlick(vh[:, None], f0[..., None, :], xp=np)
+    # max_c Fr_c is Schlick's curve of the largest F0 (it rises with F0): one curve, not a reduction
+    fr_max = fresnel_schlick(vh[:, None], np.max(f0, axis=-1)[..., None, None], xp=np)
+    s = np.asarray(specular_factor, float)[..., None, None]
+    kd = np.asarray(base_color, float)[..., None, :]
+    diffuse = (1.0 - s * fr_max) * kd / np.pi
+    out = diffuse + s * fr * dv[..., None]
     return np.where(valid[:, None], out, 0.0)
 
 
-def _ggx_lobe(wi: np.ndarray, wo: np.ndarray, roughness: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(D V, |wo.h|, valid)`` of glTF's GGX lobe (module doc), NumPy float64.
+def _ggx_lobe(wi: np.ndarray, wo: np.ndarray, roughness: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(D V, |wo.h|, valid)`` of glTF's GGX lobe (module doc), NumPy float64; ``D V`` of shape (N,),
+    or (B, N) for roughness of shape (B,).
 
     ``D V`` is :func:`brdf_fit.physics.ggx_lobe`: the sample viewer's ``V_GGX`` (module doc) is
     Smith's G2 over the microfacet denominator, multiplied through.
@@ -131,18 +139,25 @@ def _ggx_lobe(wi: np.ndarray, wo: np.ndarray, roughness: float) -> tuple[np.ndar
     h = wi + wo
     h = h / np.linalg.norm(h, axis=-1, keepdims=True)
     vh = np.abs(np.sum(wo * h, axis=-1))
-    return ggx_lobe(ci_s, co_s, h[:, 2], roughness * roughness), vh, valid
+    r = np.asarray(roughness, float)[..., None]
+    return ggx_lobe(ci_s, co_s, h[:, 2], r * r), vh, valid
 
 
-def gltf_metal_brdf(wi: np.ndarray, wo: np.ndarray, roughness: float, base_color) -> np.ndarray:
-    """glTF 2.0's metal BRDF (``metallic = 1``, module doc) in NumPy float64, shape (N, 3), no cosine."""
+def gltf_metal_brdf(wi: np.ndarray, wo: np.ndarray, roughness: Any, base_color: Any) -> np.ndarray:
+    """glTF 2.0's metal BRDF (``metallic = 1``, module doc) in NumPy float64, shape (N, 3), no cosine;
+    (B, N, 3) for a batch (as :func:`gltf_brdf`)."""
     dv, vh, valid = _ggx_lobe(np.asarray(wi, float), np.asarray(wo, float), roughness)
-    fr = fresnel_schlick(vh[:, None], np.asarray(base_color, float)[None, :], xp=np)
-    return np.where(valid[:, None], fr * dv[:, None], 0.0)
+    fr = fresnel_schlick(vh[:, None], np.asarray(base_color, float)[..., None, :], xp=np)
+    return np.where(valid[:, None], fr * dv[..., None], 0.0)
 
 
-def _metal_conversion(plan: Plan) -> GltfConversion:
-    """The closest glTF metal to a conductor fit (module doc)."""
+#: Materials searched at once (each trial is an array of (materials, directions, 3) float64).
+CHUNK = 32
+
+
+def _metal_inputs(plan: Plan) -> tuple[np.ndarray, list[str], list[str]]:
+    """The closest glTF metal's base colour for a conductor plan (module doc), what was clamped and
+    what is lost."""
     fitted = plan.model
     f0 = conductor_f0(float(fitted.n), float(fitted.k))
     ks = np.asarray(plan.rgb(plan.shader_model.ks))
@@ -163,44 +178,11 @@ def _metal_conversion(plan: Plan) -> GltfConversion:
             + ", ".join(f"{x / np.pi:.3g}" for x in kd)
             + ") 1/sr is dropped"
         )
-    wi, wo = conversion_grid(plan.scene)
-    target = fitted_values(plan, wi, wo)
-
-    def cost(r: float) -> float:
-        return log_rms(gltf_metal_brdf(wi, wo, r, color), target, wi[:, 2])
-
-    r, rms = search_log(cost, ROUGHNESS_RANGE)
-    f = gltf_metal_brdf(wi, wo, r, color)
-    max_abs, max_rel = conversion_errors(f, target)
-    notes.append(
-        f"the conversion error (GGX, Smith, Schlick, no diffuse) is rms_log = {rms:.3g}, "
-        f"max_abs = {max_abs:.3g} 1/sr"
-    )
-    return GltfConversion(
-        roughness=r,
-        alpha=r * r,
-        base_color=tuple(float(x) for x in color),
-        ior=1.5,
-        specular_factor=1.0,
-        specular_color=(1.0, 1.0, 1.0),
-        rms_log=rms,
-        max_abs=max_abs,
-        max_rel=max_rel,
-        samples=len(wi),
-        clamped=tuple(clamped),
-        metallic=1.0,
-        notes=tuple(notes),
-        verdict=judge(f, target, wi, wo, plan.scene),
-    )
+    return color, clamped, notes
 
 
-def gltf_conversion(plan: Plan) -> GltfConversion:
-    """Fit glTF's roughness to the plan's model over the scene's directions and report the error
-    (a conductor fit: the closest metal, module doc). The colours are those of linear Rec.709
-    (:func:`.colour.in_rec709`), as glTF requires."""
-    plan = in_rec709(plan)
-    if plan.model.fresnel == "conductor":
-        return _metal_conversion(plan)
+def _dielectric_inputs(plan: Plan) -> tuple[np.ndarray, float, float, np.ndarray, list[str]]:
+    """``(baseColor, ior, specularFactor, specularColor, clamped)`` for a dielectric plan (module doc)."""
     sm = plan.shader_model
     clamped = []
     kd = np.asarray(plan.rgb(sm.kd))
@@ -217,29 +199,96 @@ def gltf_conversion(plan: Plan) -> GltfConversion:
     if ior < 1.0:
         clamped.append(f"ior: n = {ior:.6g} < 1 is not allowed by KHR_materials_ior; 1 used")
         ior = 1.0
-    wi, wo = conversion_grid(plan.scene)
-    target = fitted_values(plan, wi, wo)
+    return kd, ior, s, color, clamped
 
-    def cost(r: float) -> float:
-        return log_rms(gltf_brdf(wi, wo, r, kd, ior, s, color), target, wi[:, 2])
 
-    r, rms = search_log(cost, ROUGHNESS_RANGE)
-    f = gltf_brdf(wi, wo, r, kd, ior, s, color)
-    max_abs, max_rel = conversion_errors(f, target)
-    return GltfConversion(
-        roughness=r,
-        alpha=r * r,
-        base_color=tuple(float(x) for x in kd),
-        ior=ior,
-        specular_factor=s,
-        specular_color=tuple(float(x) for x in color),
-        rms_log=rms,
-        max_abs=max_abs,
-        max_rel=max_rel,
-        samples=len(wi),
-        clamped=tuple(clamped),
-        verdict=judge(f, target, wi, wo, plan.scene),
-    )
+def gltf_conversions(plans: Sequence[Plan]) -> list[GltfConversion]:
+    """:func:`gltf_conversion` of each plan (of one scene), the searches of many plans run together
+    (each plan's result is the one it has alone)."""
+    plans = [in_rec709(p) for p in plans]
+    if any(p.scene != plans[0].scene for p in plans):
+        raise ValueError("gltf_conversions: the plans must share one scene (one grid of directions)")
+    out: list[GltfConversion] = []
+    for start in range(0, len(plans), CHUNK):
+        out += _conversions(plans[start : start + CHUNK])
+    return out
+
+
+def _conversions(plans: list[Plan]) -> list[GltfConversion]:
+    """One batch of :func:`gltf_conversions`: the dielectrics and the metals (module doc) each searched
+    together."""
+    scene = plans[0].scene
+    wi, wo = conversion_grid(scene)
+    out: dict[int, GltfConversion] = {}
+    metal = [i for i, p in enumerate(plans) if p.model.fresnel == "conductor"]
+    dielectric = [i for i, p in enumerate(plans) if p.model.fresnel != "conductor"]
+    if metal:
+        inputs = [_metal_inputs(plans[i]) for i in metal]
+        color = np.stack([x[0] for x in inputs])
+        target = fitted_values_batch([plans[i].model for i in metal], wi, wo)
+        metric = LogMetric(target, wi[:, 2])
+        r, rms = search_log(
+            lambda x: metric.rms(gltf_metal_brdf(wi, wo, x, color)), ROUGHNESS_RANGE, batch=len(metal)
+        )
+        for j, i in enumerate(metal):
+            f = gltf_metal_brdf(wi, wo, r[j], color[j])
+            max_abs, max_rel = conversion_errors(f, target[j])
+            notes = [
+                *inputs[j][2],
+                f"the conversion error (GGX, Smith, Schlick, no diffuse) is rms_log = {rms[j]:.3g}, "
+                f"max_abs = {max_abs:.3g} 1/sr",
+            ]
+            out[i] = GltfConversion(
+                roughness=float(r[j]),
+                alpha=float(r[j] * r[j]),
+                base_color=tuple(float(x) for x in color[j]),
+                ior=1.5,
+                specular_factor=1.0,
+                specular_color=(1.0, 1.0, 1.0),
+                rms_log=float(rms[j]),
+                max_abs=max_abs,
+                max_rel=max_rel,
+                samples=len(wi),
+                clamped=tuple(inputs[j][1]),
+                metallic=1.0,
+                notes=tuple(notes),
+                verdict=judge(f, target[j], wi, wo, scene),
+            )
+    if dielectric:
+        inputs_d = [_dielectric_inputs(plans[i]) for i in dielectric]
+        kd, ior, s, color = (np.stack([x[k] for x in inputs_d]) for k in range(4))
+        target = fitted_values_batch([plans[i].model for i in dielectric], wi, wo)
+        metric = LogMetric(target, wi[:, 2])
+        r, rms = search_log(
+            lambda x: metric.rms(gltf_brdf(wi, wo, x, kd, ior, s, color)),
+            ROUGHNESS_RANGE,
+            batch=len(dielectric),
+        )
+        for j, i in enumerate(dielectric):
+            f = gltf_brdf(wi, wo, r[j], kd[j], ior[j], s[j], color[j])
+            max_abs, max_rel = conversion_errors(f, target[j])
+            out[i] = GltfConversion(
+                roughness=float(r[j]),
+                alpha=float(r[j] * r[j]),
+                base_color=tuple(float(x) for x in kd[j]),
+                ior=float(ior[j]),
+                specular_factor=float(s[j]),
+                specular_color=tuple(float(x) for x in color[j]),
+                rms_log=float(rms[j]),
+                max_abs=max_abs,
+                max_rel=max_rel,
+                samples=len(wi),
+                clamped=tuple(inputs_d[j][4]),
+                verdict=judge(f, target[j], wi, wo, scene),
+            )
+    return [out[i] for i in range(len(plans))]
+
+
+def gltf_conversion(plan: Plan) -> GltfConversion:
+    """Fit glTF's roughness to the plan's model over the scene's directions and report the error
+    (a conductor fit: the closest metal, module doc). The colours are those of linear Rec.709
+    (:func:`.colour.in_rec709`), as glTF requires."""
+    return gltf_conversions([plan])[0]
 
 
 def gltf_document(plan: Plan, conversion: GltfConversion | None = None) -> dict[str, Any]:

@@ -52,13 +52,11 @@ from brdf_fit._errors import BRDFFitError
 from brdf_fit.export._scene import Scene
 from brdf_fit.io import srgb8
 
-__all__ = ["MAP_TARGETS", "TABLE_POINTS", "Texels", "is_maps_manifest", "read_texels", "summary_text"]
+__all__ = ["MAP_TARGETS", "Texels", "is_maps_manifest", "read_texels", "summary_text"]
 
 #: The export targets that take maps.
 MAP_TARGETS = ("gltf", "materialx", "usd")
-#: Values of m in the roughness table (module doc); one where every converged texel has the same m.
-TABLE_POINTS = 9
-#: Texels whose exact conversion checks the table and whose conversion error is reported, at most.
+#: Texels whose conversion error is reported, at most.
 CHECK_TEXELS = 200
 CONVERGED = 0  # the status code of a converged texel (STATUS_LEGEND[0])
 
@@ -106,21 +104,6 @@ class Texels:
             n=float(self.n[y, x]),
             fresnel=self.fresnel,
             k=0.0 if self.k is None else float(self.k[y, x]),
-        )
-
-    def median_model(self, m: float | None = None):
-        """The fallback's :class:`brdf_fit.CookTorrance`, with ``m`` in place of its m if given."""
-        from brdf_fit.physics import CookTorrance
-
-        f = self.fallback
-        one = len(self.manifest["channels"]) == 1
-        return CookTorrance(
-            m=float(f["m"] if m is None else m),
-            kd=list(f["kd"][:1] if one else f["kd"]),
-            ks=list(f["ks"][:1] if one else f["ks"]),
-            n=float(f["n"]),
-            fresnel=self.fresnel,
-            k=float(f.get("k", 0.0)),
         )
 
 
@@ -171,22 +154,6 @@ def read_texels(maps: str | Path) -> Texels:
     return Texels(path.parent, manifest, m, n, kd, ks, k, fresnel, converged, fallback)
 
 
-def m_nodes(texels: Texels, points: int = TABLE_POINTS) -> np.ndarray:
-    """The table's values of m (module doc): evenly spaced in log m over the converged texels."""
-    m = texels.m[texels.converged]
-    lo, hi = float(np.min(m)), float(np.max(m))
-    if hi <= lo * (1.0 + 1e-9):
-        return np.array([lo])
-    return np.geomspace(lo, hi, points)
-
-
-def interpolate(nodes: np.ndarray, values: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """``values`` tabulated at ``nodes`` of m, interpolated linearly in log m at ``m``."""
-    if len(nodes) == 1:
-        return np.full(np.shape(m), float(values[0]))
-    return np.interp(np.log(m), np.log(nodes), values)
-
-
 # -- textures: 8-bit codes and what a renderer decodes from them
 
 
@@ -203,6 +170,16 @@ def from_linear_codes(c: np.ndarray) -> np.ndarray:
     return np.asarray(c, float) / 255.0
 
 
+def scaled_codes16(x: np.ndarray, scale: float) -> np.ndarray:
+    """16-bit codes of ``x / scale`` in [0, 1] (data textures of values beyond 1, such as a
+    conductor's n and k, which the document multiplies back by ``scale``)."""
+    return np.round(np.clip(np.asarray(x, float) / scale, 0.0, 1.0) * 65535.0).astype(np.uint16)
+
+
+def from_scaled_codes16(c: np.ndarray, scale: float) -> np.ndarray:
+    return np.asarray(c, float) / 65535.0 * scale
+
+
 def from_srgb_codes(c: np.ndarray) -> np.ndarray:
     from data_loaders._srgb import SRGB_8BIT
 
@@ -213,57 +190,51 @@ def from_srgb_codes(c: np.ndarray) -> np.ndarray:
 class TextureSet:
     """What a target writes from the texels: ``images`` (``{file name: uint8 (H, W, C)}``), the
     per-texel ``decoded`` values as a renderer reads them back from the images (``{name: array}``),
-    the scalars of the document (``constants``), the ``table`` (m nodes and the values tabulated),
-    the ``clamped`` texel counts, and the ``brdf`` of one texel's decoded values (``brdf(wi, wo,
-    {name: value})``, (N, 3) 1/sr) and ``exact`` (a plan -> the single-material conversion's
-    tabulated values ``{name: value}``) for the check."""
+    the scalars of the document (``constants``), how the converted values were obtained
+    (``surface``, :func:`.maps_surface.convert_texels`), the ``clamped`` texel counts, and the
+    ``brdf`` of one texel's decoded values (``brdf(wi, wo, {name: value})``, (N, 3) 1/sr) for the
+    check."""
 
     images: dict[str, np.ndarray]
     decoded: dict[str, np.ndarray]
     constants: dict[str, Any]
-    table: dict[str, Any]
+    surface: dict[str, Any]
     clamped: dict[str, int]
     brdf: Callable[[np.ndarray, np.ndarray, dict[str, Any]], np.ndarray]
-    exact: Callable[[Any], dict[str, float]]
     notes: list[str]
 
 
-def _texel_plan(texels: Texels, model, scene: Scene):
+def texel_plans(texels: Texels, idx: np.ndarray, scene: Scene) -> list:
+    """The single-material :func:`.plan.plan` of each texel of flat (row-major) indices ``idx``."""
     from brdf_fit.export._plan import plan
 
-    return plan(model, scene, source=f"{texels.folder.name}/maps.json")
+    width = texels.shape[1]
+    source = f"{texels.folder.name}/maps.json"
+    return [plan(texels.model(*divmod(int(i), width)), scene, source=source) for i in idx]
 
 
-def check_table(
+def check_conversion(
     texels: Texels, ts: TextureSet, scene: Scene, *, samples: int = CHECK_TEXELS, seed: int = 0
 ) -> dict[str, Any]:
-    """The table against the exact conversion and the conversion error per texel (module doc) on a
-    random subsample of up to ``samples`` converged texels."""
-    from brdf_fit.export._conversion import conversion_grid, fitted_values, judge, log_rms
+    """The conversion error per texel (module doc) on a random subsample of up to ``samples``
+    converged texels, and the surface's difference from the exact conversion (``ts.surface``)."""
+    from brdf_fit.export._conversion import conversion_grid, fitted_values_batch, judge, log_rms
 
     ys, xs = np.nonzero(texels.converged)
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(ys), size=min(samples, len(ys)), replace=False)
     wi, wo = conversion_grid(scene)
-    exact_of: dict[tuple, dict[str, float]] = {}  # equal texels (a constant map) are converted once
-    rms, radiance, over, table_err = [], [], 0, {name: [] for name in ts.table["values"]}
-    for i in pick:
-        y, x = int(ys[i]), int(xs[i])
-        model = texels.model(y, x)
-        p = _texel_plan(texels, model, scene)
-        key = (texels.m[y, x], texels.n[y, x], *texels.kd[y, x], *texels.ks[y, x])
-        key += () if texels.k is None else (texels.k[y, x],)
-        if key not in exact_of:
-            exact_of[key] = ts.exact(p)
-        for name, value in exact_of[key].items():
-            tabulated = interpolate(ts.table["m"], np.asarray(ts.table["values"][name]), texels.m[y, x])
-            table_err[name].append(abs(float(tabulated) - value))
-        target = fitted_values(p, wi, wo)
-        f = ts.brdf(wi, wo, {k: v[y, x] for k, v in ts.decoded.items()})
-        rms.append(log_rms(f, target, wi[:, 2]))
-        v = judge(f, target, wi, wo, scene)
-        radiance.append(math.inf if v["value"] is None else v["value"])
-        over += v["verdict"] == "over"
+    rms, radiance, over = [], [], 0
+    for start in range(0, len(pick), 64):  # the fitted BRDFs of 64 texels at a time
+        rows = pick[start : start + 64]
+        targets = fitted_values_batch([texels.model(int(ys[i]), int(xs[i])) for i in rows], wi, wo)
+        for i, target in zip(rows, targets, strict=True):
+            y, x = int(ys[i]), int(xs[i])
+            f = ts.brdf(wi, wo, {k: v[y, x] for k, v in ts.decoded.items()})
+            rms.append(log_rms(f, target, wi[:, 2]))
+            v = judge(f, target, wi, wo, scene)
+            radiance.append(math.inf if v["value"] is None else v["value"])
+            over += v["verdict"] == "over"
 
     def summary(values: list[float]) -> dict[str, float | None]:
         a = np.asarray(values, float)
@@ -275,9 +246,8 @@ def check_table(
 
     return {
         "texels_checked": len(pick),
-        "distinct_texels_converted_exactly": len(exact_of),
         "seed": seed,
-        "table_vs_exact_max_abs": {k: max(v) for k, v in table_err.items()},
+        "surface_vs_exact_max_abs": ts.surface["held_out_max_abs"],
         "rms_log": summary(rms),
         "radiance_error": summary(radiance),
         "tolerance": scene.conversion_tolerance,
@@ -307,14 +277,9 @@ def conversion_report(
             "why": "texels whose status is not converged take the median parameters of the converged texels",
         },
         "constants": ts.constants,
-        "table": {
-            "over": "m (Beckmann RMS slope), linear interpolation in log m; the other parameters at the "
-            "converged texels' medians",
-            "m": [float(v) for v in ts.table["m"]],
-            "values": {k: [float(x) for x in v] for k, v in ts.table["values"].items()},
-        },
+        "surface": ts.surface,
         "clamped_texels": ts.clamped,
-        "check": check_table(texels, ts, scene, samples=check_texels, seed=seed),
+        "check": check_conversion(texels, ts, scene, samples=check_texels, seed=seed),
         "notes": ts.notes,
     }
 
@@ -323,7 +288,19 @@ def summary_text(report: dict[str, Any]) -> str:
     """A few lines about ``conversion.json`` for ``brdf-fit export``."""
     c = report["check"]
     size = report["size"]
-    table = ", ".join(f"{k} {v:.3g}" for k, v in c["table_vs_exact_max_abs"].items())
+    surface = report["surface"]
+    if surface["method"] == "exact":
+        how = f"  every distinct texel ({surface['texels_converted_exactly']}) converted exactly"
+    else:
+        held = ", ".join(
+            f"{k} {'-' if v is None else format(v, '.3g')}" for k, v in surface["held_out_max_abs"].items()
+        )
+        loo = ", ".join(f"{k} {v:.3g}" for k, v in surface["leave_one_out_max_abs"].items())
+        how = (
+            f"  response surface over {surface['texels_converted_exactly'] - surface['held_out_texels']} "
+            f"texels converted exactly; max |difference| from the exact conversion: {held} "
+            f"({surface['held_out_texels']} texels held out), leave-one-out {loo}"
+        )
     rms, rad = c["rms_log"], c["radiance_error"]
 
     def pct(v: float | None) -> str:
@@ -332,11 +309,10 @@ def summary_text(report: dict[str, Any]) -> str:
     lines = [
         f"maps of {size['width']} x {size['height']} texels to {report['target']}; "
         f"{report['fallback']['texels']} texels not converged given the median parameters",
-        f"  table over {len(report['table']['m'])} values of m against the exact conversion of "
-        f"{c['texels_checked']} texels: max |difference| {table}",
-        f"  conversion error over those texels: rms_log median {rms['median']:.4g}, p95 {rms['p95']:.4g}, "
-        f"max {rms['max']:.4g}; radiance error median {pct(rad['median'])}, p95 {pct(rad['p95'])}, "
-        f"max {pct(rad['max'])}",
+        how,
+        f"  conversion error over {c['texels_checked']} texels: rms_log median {rms['median']:.4g}, "
+        f"p95 {rms['p95']:.4g}, max {rms['max']:.4g}; radiance error median {pct(rad['median'])}, "
+        f"p95 {pct(rad['p95'])}, max {pct(rad['max'])}",
         f"  {100.0 * c['fraction_over_tolerance']:.3g} % of them over the tolerance "
         f"{100.0 * c['tolerance']:.3g} % of the peak radiance",
     ]

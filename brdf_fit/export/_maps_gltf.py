@@ -34,39 +34,42 @@ import numpy as np
 from brdf_fit.export._maps import (
     Texels,
     TextureSet,
-    _texel_plan,
     from_linear_codes,
     from_srgb_codes,
-    interpolate,
     linear_codes,
-    m_nodes,
     srgb_codes,
+    texel_plans,
 )
 from brdf_fit.export._scene import Scene
 
-__all__ = ["DOCUMENT", "FILES", "documents", "texture_set"]
+__all__ = ["DOCUMENT", "FILES", "documents", "files", "texture_set"]
 
 DOCUMENT = "material.gltf"
 BUFFER = "quad.bin"
 FILES = (DOCUMENT, BUFFER, "base_color.png", "metallic_roughness.png", "specular.png", "specular_color.png")
 
 
-def texture_set(texels: Texels, scene: Scene) -> TextureSet:
+def files(conductor: bool) -> tuple[str, ...]:
+    """The names the target writes besides ``conversion.json`` (a metal: no specular textures)."""
+    return FILES[:4] if conductor else FILES
+
+
+def texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
     """The glTF textures of ``texels`` (module doc) and how to check them (:class:`.maps.TextureSet`)."""
-    from brdf_fit.export._gltf import gltf_brdf, gltf_conversion, gltf_metal_brdf
+    from brdf_fit.export._conversion import ROUGHNESS_RANGE
+    from brdf_fit.export._gltf import gltf_brdf, gltf_conversions, gltf_metal_brdf
+    from brdf_fit.export._maps_surface import convert_texels
 
-    nodes = m_nodes(texels)
-    table = [gltf_conversion(_texel_plan(texels, texels.median_model(m), scene)).roughness for m in nodes]
-    rough = interpolate(nodes, np.asarray(table), texels.m)
+    def convert(idx: np.ndarray) -> dict[str, np.ndarray]:
+        return {
+            "roughness": np.array([c.roughness for c in gltf_conversions(texel_plans(texels, idx, scene))])
+        }
+
+    conv = convert_texels(texels, convert, lambda name, idx: ROUGHNESS_RANGE, **surface)
     mr = np.zeros((*texels.shape, 3), np.uint8)
-    mr[..., 1] = linear_codes(rough)
-
-    def exact(p) -> dict[str, float]:
-        return {"roughness": gltf_conversion(p).roughness}
-
-    common = {"table": {"m": nodes, "values": {"roughness": table}}, "exact": exact}
+    mr[..., 1] = linear_codes(conv.values["roughness"])
     if texels.fresnel == "conductor":
-        return _metal(texels, mr, gltf_metal_brdf, common)
+        return _metal(texels, mr, gltf_metal_brdf, conv.report)
     clamped = {"baseColor (Kd > 1)": int(np.sum(np.any(texels.kd > 1.0, axis=-1)))}
     base = srgb_codes(texels.kd)
     ks = np.maximum(texels.ks, 0.0)
@@ -102,12 +105,10 @@ def texture_set(texels: Texels, scene: Scene) -> TextureSet:
         "specular.png": spec,
         "specular_color.png": color,
     }
-    return TextureSet(
-        images, decoded, {"ior": ior, "metallic": 0.0}, clamped=clamped, brdf=brdf, notes=notes, **common
-    )
+    return TextureSet(images, decoded, {"ior": ior, "metallic": 0.0}, conv.report, clamped, brdf, notes)
 
 
-def _metal(texels: Texels, mr: np.ndarray, gltf_metal_brdf, common: dict[str, Any]) -> TextureSet:
+def _metal(texels: Texels, mr: np.ndarray, gltf_metal_brdf, surface: dict[str, Any]) -> TextureSet:
     """The closest glTF metal per texel (module doc)."""
     import jax
 
@@ -130,7 +131,7 @@ def _metal(texels: Texels, mr: np.ndarray, gltf_metal_brdf, common: dict[str, An
         "a metal has no diffuse term (Kd dropped)"
     ]
     images = {"base_color.png": base, "metallic_roughness.png": mr}
-    return TextureSet(images, decoded, {"metallic": 1.0}, clamped=clamped, brdf=brdf, notes=notes, **common)
+    return TextureSet(images, decoded, {"metallic": 1.0}, surface, clamped, brdf, notes)
 
 
 def _quad(width: int, height: int) -> tuple[bytes, list[dict[str, Any]], list[dict[str, Any]]]:
@@ -199,7 +200,8 @@ def documents(texels: Texels, ts: TextureSet, report: dict[str, Any]) -> dict[st
             "maps": report["maps"],
             "conversion": "conversion.json",
             "notes": ts.notes,
-            "roughness": "tabulated over m with the single-material conversion and interpolated per texel",
+            "roughness": "the single-material conversion per texel (exact, or a response surface fitted to "
+            "exact conversions: conversion.json)",
             "rms_log": check["rms_log"],
             "radiance_error": check["radiance_error"],
         }

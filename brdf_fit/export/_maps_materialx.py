@@ -27,37 +27,37 @@ import numpy as np
 from brdf_fit.export._maps import (
     Texels,
     TextureSet,
-    _texel_plan,
     from_linear_codes,
     from_srgb_codes,
-    interpolate,
     linear_codes,
-    m_nodes,
     srgb_codes,
+    texel_plans,
 )
 from brdf_fit.export._scene import Scene
 
-__all__ = ["DOCUMENT", "FILES", "documents", "openpbr_texture_set", "texture_set"]
+__all__ = ["DOCUMENT", "FILES", "documents", "files", "openpbr_texture_set", "texture_set"]
 
 DOCUMENT = "material.mtlx"
 FILES = (DOCUMENT, "base_color.png", "specular_color.png", "specular_roughness.png")
 NAME = "brdf_fit_maps"
 
 
-def openpbr_texture_set(texels: Texels, scene: Scene) -> TextureSet:
+def openpbr_texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
     """The OpenPBR inputs per texel as textures (module doc); shared with the USD target."""
-    from brdf_fit.export._materialx import openpbr_conversion
+    from brdf_fit.export._conversion import ROUGHNESS_RANGE, gain_bounds
+    from brdf_fit.export._maps_surface import convert_texels
+    from brdf_fit.export._materialx import openpbr_conversions
     from brdf_fit.physics import OpenPBRMaterial, open_pbr_brdf
 
-    def exact(p) -> dict[str, float]:
-        c = openpbr_conversion(p)
-        return {"specular_roughness": c.specular_roughness, "specular_gain": c.specular_gain}
+    def convert(idx: np.ndarray) -> dict[str, np.ndarray]:
+        cs = openpbr_conversions(texel_plans(texels, idx, scene))
+        return {
+            "specular_roughness": np.array([c.specular_roughness for c in cs]),
+            "specular_gain": np.array([c.specular_gain for c in cs]),
+        }
 
-    nodes = m_nodes(texels)
-    rows = [exact(_texel_plan(texels, texels.median_model(m), scene)) for m in nodes]
-    table = {k: [row[k] for row in rows] for k in ("specular_roughness", "specular_gain")}
-    rough = interpolate(nodes, np.asarray(table["specular_roughness"]), texels.m)
-    gain = interpolate(nodes, np.asarray(table["specular_gain"]), texels.m)
+    conv = convert_texels(texels, convert, _bounds(texels, ROUGHNESS_RANGE, gain_bounds), **surface)
+    rough, gain = conv.values["specular_roughness"], conv.values["specular_gain"]
     lobe = gain[..., None] * np.maximum(texels.ks, 0.0)
     clamped = {
         "base_color (Kd > 1)": int(np.sum(np.any(texels.kd > 1.0, axis=-1))),
@@ -92,20 +92,36 @@ def openpbr_texture_set(texels: Texels, scene: Scene) -> TextureSet:
         "specular_weight": 1.0,
         "specular_ior": ior,
     }
-    return TextureSet(
-        images,
-        decoded,
-        constants,
-        {"m": nodes, "values": table},
-        clamped,
-        brdf,
-        exact,
-        notes,
-    )
+    return TextureSet(images, decoded, constants, conv.report, clamped, brdf, notes)
 
 
-def texture_set(texels: Texels, scene: Scene) -> TextureSet:
-    return openpbr_texture_set(texels, scene)
+def _bounds(texels: Texels, roughness: tuple[float, float], gain_bounds):
+    """The ranges of the MaterialX conversions' values per texel: the roughness's, and the gain's
+    (``g Ks <= 1`` where Ks allows, :func:`.conversion.gain_bounds`)."""
+    lo, hi = gain_bounds(np.max(texels.ks, axis=-1).reshape(-1))
+
+    def bounds(name: str, idx: np.ndarray) -> tuple[Any, Any]:
+        return (lo[idx], hi[idx]) if name == "specular_gain" else roughness
+
+    return bounds
+
+
+def texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
+    """The OpenPBR texture set, or a conductor's (:mod:`.maps_conductor`)."""
+    if texels.fresnel == "conductor":
+        from brdf_fit.export._maps_conductor import conductor_texture_set
+
+        return conductor_texture_set(texels, scene, **surface)
+    return openpbr_texture_set(texels, scene, **surface)
+
+
+def files(conductor: bool) -> tuple[str, ...]:
+    """The names the target writes besides ``conversion.json``."""
+    if conductor:
+        from brdf_fit.export._maps_conductor import MATERIALX_FILES
+
+        return MATERIALX_FILES
+    return FILES
 
 
 def documents(texels: Texels, ts: TextureSet, report: dict[str, Any]) -> dict[str, Any]:
@@ -113,6 +129,10 @@ def documents(texels: Texels, ts: TextureSet, report: dict[str, Any]) -> dict[st
     from brdf_fit._optional import require
     from brdf_fit.export._materialx import PURPOSE, _set
 
+    if texels.fresnel == "conductor":
+        from brdf_fit.export._maps_conductor import materialx_document
+
+        return {DOCUMENT: materialx_document(texels, ts, report, NAME)}
     mx = require("MaterialX", PURPOSE)
     doc = mx.createDocument()
     # the working space the srgb_texture images are decoded into, as the single-material document's
@@ -122,7 +142,7 @@ def documents(texels: Texels, ts: TextureSet, report: dict[str, Any]) -> dict[st
     check = report["check"]
     shader.setDocString(
         f"brdf-fit: fitted Cook-Torrance maps ({report['maps']}); specular_roughness and the gain on Ks "
-        "tabulated over m with the single-material conversion; conversion error over "
+        "of the single-material conversion per texel (conversion.json); conversion error over "
         f"{check['texels_checked']} texels: rms_log median {check['rms_log']['median']:.4g}, max "
         f"{check['rms_log']['max']:.4g} (conversion.json); " + "; ".join(ts.notes)
     )

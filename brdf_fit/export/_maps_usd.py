@@ -19,6 +19,12 @@ shaders ("Texture Reader"), each reading its PNG (``inputs:file``, relative to t
 The OpenPBR values per texel are those of the MaterialX maps target (:mod:`.maps_materialx`), and the
 conversion error reported is theirs, as the single-material USD export reports the OpenPBR network's
 (the preview surface's own, Schlick with an untinted edge, is not computed).
+
+Conductor maps (``fresnel = "conductor"``) take the single-material USD export's metal instead
+(:func:`.usd.preview_surface_inputs`): ``useSpecularWorkflow = 0``, ``metallic = 1``,
+``diffuseColor`` <- ``diffuse_color.png`` (sRGB) ``min(g Ks F_conductor(1), 1)`` and ``roughness``
+<- ``roughness.png`` (raw) r, g and r those of the MaterialX conductor graph per texel
+(:mod:`.maps_conductor`), whose conversion error is reported.
 """
 
 from __future__ import annotations
@@ -30,10 +36,11 @@ import numpy as np
 from brdf_fit.export._maps import Texels, TextureSet, srgb_codes
 from brdf_fit.export._scene import Scene
 
-__all__ = ["DOCUMENT", "FILES", "documents", "texture_set"]
+__all__ = ["CONDUCTOR_FILES", "DOCUMENT", "FILES", "documents", "files", "texture_set"]
 
 DOCUMENT = "material.usda"
 FILES = (DOCUMENT, "diffuse_color.png", "specular_color.png", "roughness.png")
+CONDUCTOR_FILES = (DOCUMENT, "diffuse_color.png", "roughness.png")
 NAME = "brdf_fit_maps"
 
 
@@ -59,11 +66,19 @@ def _specular_scale(ior: float) -> float:
     return float(preview_surface_inputs(white)["specularColor"][0])
 
 
-def texture_set(texels: Texels, scene: Scene) -> TextureSet:
-    """The OpenPBR texture set (:func:`.maps_materialx.openpbr_texture_set`) as the preview surface's."""
+def files(conductor: bool) -> tuple[str, ...]:
+    """The names the target writes besides ``conversion.json`` (a conductor: no specular colour)."""
+    return CONDUCTOR_FILES if conductor else FILES
+
+
+def texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
+    """The OpenPBR texture set (:func:`.maps_materialx.openpbr_texture_set`) as the preview surface's;
+    a conductor's (:func:`.maps_conductor.conductor_texture_set`) as its metal."""
+    if texels.fresnel == "conductor":
+        return _metal(texels, scene, surface)
     from brdf_fit.export._maps_materialx import openpbr_texture_set
 
-    ts = openpbr_texture_set(texels, scene)
+    ts = openpbr_texture_set(texels, scene, **surface)
     scale = _specular_scale(ts.constants["specular_ior"])
     ts.images = {
         "diffuse_color.png": ts.images["base_color.png"],
@@ -76,6 +91,37 @@ def texture_set(texels: Texels, scene: Scene) -> TextureSet:
         f"specularColor = g Ks R0(n) with R0 = {scale:.6g}; the error reported is that of the OpenPBR "
         "values the preview surface takes (as the single-material USD export reports); the "
         "UsdPreviewSurface's own is not computed",
+    ]
+    return ts
+
+
+def _metal(texels: Texels, scene: Scene, surface: dict[str, int]) -> TextureSet:
+    """The conductor graph's texture set (:mod:`.maps_conductor`) as the preview surface's metal:
+    ``diffuseColor = min(g Ks F_conductor(1), 1)`` per texel (module doc)."""
+    import jax
+
+    from brdf_fit.export._maps_conductor import conductor_texture_set
+    from brdf_fit.physics import fresnel_conductor
+
+    ts = conductor_texture_set(texels, scene, **surface)
+    assert texels.k is not None
+    with jax.enable_x64(True):
+        f1 = np.asarray(fresnel_conductor(np.ones(texels.shape), texels.n, texels.k), float)
+    f0 = ts.decoded["tint"] * f1[..., None]  # g Ks F(1), of the 8-bit g Ks as the dielectric's
+    ts.clamped = {
+        **ts.clamped,
+        "diffuseColor (g Ks F_conductor(1) > 1)": int(np.sum(np.any(f0 > 1.0, axis=-1))),
+    }
+    ts.images = {"diffuse_color.png": srgb_codes(f0), "roughness.png": ts.images["specular_roughness.png"]}
+    ts.constants = {"useSpecularWorkflow": 0, "metallic": 1.0}
+    ts.notes = [
+        "UsdPreviewSurface has no complex index: metallic workflow (useSpecularWorkflow = 0, metallic = 1) "
+        "with diffuseColor = g Ks F_conductor(1) per texel; its Schlick curve rises to 1 at grazing where "
+        "the fit's Ks F(n, k) rises to Ks; roughness the MaterialX graph's r; the preview surface's metal "
+        "has no diffuse term (Kd / pi is in the graph only); the error reported is that of the MaterialX "
+        "conductor graph of these texels (as the single-material USD export reports), the preview "
+        "surface's own is not computed",
+        *ts.notes,
     ]
     return ts
 
@@ -121,6 +167,8 @@ def documents(texels: Texels, ts: TextureSet, report: dict[str, Any]) -> dict[st
         ("specularColor", "specular_color.png", "rgb", "sRGB"),
         ("roughness", "roughness.png", "r", "raw"),  # data: read as it is
     ):
+        if file not in ts.images:  # a metal has no specular colour
+            continue
         tex = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild(f"{key}Texture"))
         tex.CreateIdAttr("UsdUVTexture")
         tex.CreateInput("file", T.Asset).Set(Sdf.AssetPath(f"./{file}"))
@@ -136,13 +184,14 @@ def documents(texels: Texels, ts: TextureSet, report: dict[str, Any]) -> dict[st
     mat.CreateSurfaceOutput().ConnectToSource(ps.ConnectableAPI(), "surface")
     UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
     check = report["check"]
+    network = "materialx_conductor" if texels.fresnel == "conductor" else "openpbr"  # whose error
     mat.GetPrim().SetCustomData(
         {
             "brdf_fit": {
                 "maps": report["maps"],
                 "conversion": "conversion.json",
-                "openpbr_rms_log_median": check["rms_log"]["median"],
-                "openpbr_rms_log_max": check["rms_log"]["max"],
+                f"{network}_rms_log_median": check["rms_log"]["median"],
+                f"{network}_rms_log_max": check["rms_log"]["max"],
                 "notes": ts.notes,
             }
         }

@@ -18,31 +18,34 @@ from brdf_fit.export._maps import (
     conversion_report,
     read_texels,
 )
+from brdf_fit.export._maps_surface import HELD_OUT_TEXELS, SURFACE_TEXELS
 from brdf_fit.export._scene import Scene, load_scene
 from brdf_fit.io import atomic_write_bytes, atomic_write_text, check_outputs_free, encode_png
 
 __all__ = ["planned_files", "write_map_export"]
 
 
-def _build(target: str, texels: Texels, scene: Scene) -> tuple[TextureSet, Callable[..., dict[str, Any]]]:
+def _target(target: str):
     if target == "gltf":
         from brdf_fit.export import _maps_gltf as mod
     elif target == "materialx":
         from brdf_fit.export import _maps_materialx as mod
     else:
         from brdf_fit.export import _maps_usd as mod
-    return mod.texture_set(texels, scene), mod.documents
+    return mod
 
 
-def planned_files(target: str) -> list[str]:
-    """The names ``target`` writes into ``out_dir`` (textures, document, conversion.json)."""
-    if target == "gltf":
-        from brdf_fit.export._maps_gltf import FILES
-    elif target == "materialx":
-        from brdf_fit.export._maps_materialx import FILES
-    else:
-        from brdf_fit.export._maps_usd import FILES
-    return [*FILES, "conversion.json"]
+def _build(
+    target: str, texels: Texels, scene: Scene, surface: dict[str, int]
+) -> tuple[TextureSet, Callable[..., dict[str, Any]]]:
+    mod = _target(target)
+    return mod.texture_set(texels, scene, **surface), mod.documents
+
+
+def planned_files(target: str, *, conductor: bool = False) -> list[str]:
+    """The names ``target`` writes into ``out_dir`` (textures, document, conversion.json) for
+    dielectric maps or a ``conductor``'s."""
+    return [*_target(target).files(conductor), "conversion.json"]
 
 
 def write_map_export(
@@ -53,6 +56,8 @@ def write_map_export(
     scene: Scene | str | Path | None = None,
     force: bool = False,
     check_texels: int = CHECK_TEXELS,
+    surface_texels: int = SURFACE_TEXELS,
+    held_out_texels: int = HELD_OUT_TEXELS,
     seed: int = 0,
 ) -> list[Path]:
     """Write the ``target`` material of the maps in ``maps_folder`` into ``out_dir`` (module doc).
@@ -70,11 +75,16 @@ def write_map_export(
     force : bool
         Replace files already in ``out_dir``; without it nothing is written if any exists.
     check_texels : int
-        Texels of the random subsample on which the table is checked against the exact
-        conversion and the conversion error is measured (each costs about one single-material
-        conversion: a second for glTF, several for OpenPBR).
+        Texels of the random subsample on which the conversion error is measured.
+    surface_texels : int
+        Maps of at most this many distinct texels are converted texel by texel; larger ones from
+        a response surface fitted to the exact conversion of this many texels
+        (:mod:`.maps_surface`; each costs a tenth of a second for glTF, about a second for
+        MaterialX and USD).
+    held_out_texels : int
+        Texels more, not among those, converted exactly to check the surface.
     seed : int
-        The subsample's random seed.
+        The random seed of the subsamples.
 
     Returns
     -------
@@ -91,7 +101,8 @@ def write_map_export(
 
         (_materialx if target == "materialx" else _usd).check_available()  # before any work
     out = Path(out_dir)
-    names = planned_files(target)
+    texels = read_texels(maps_folder)
+    names = planned_files(target, conductor=texels.fresnel == "conductor")
     check_outputs_free(out, names, force=force)
     for name in names:  # a folder in a file's place is refused whatever force says
         from brdf_fit.io import check_writable
@@ -101,13 +112,8 @@ def write_map_export(
         scene = Scene()
     elif not isinstance(scene, Scene):
         scene = load_scene(scene)
-    texels = read_texels(maps_folder)
-    if texels.fresnel == "conductor" and target != "gltf":
-        raise BRDFFitError(
-            f"export of conductor maps to {target} is not supported (only gltf writes a conductor's maps, "
-            "as a metal); export the maps to gltf"
-        )
-    ts, documents = _build(target, texels, scene)
+    surface = {"samples": surface_texels, "held_out": held_out_texels, "seed": seed}
+    ts, documents = _build(target, texels, scene, surface)
     report = conversion_report(target, texels, ts, scene, check_texels=check_texels, seed=seed)
     written = [
         atomic_write_bytes(out / name, encode_png(image), force=force) for name, image in ts.images.items()

@@ -71,8 +71,8 @@ References
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -81,12 +81,14 @@ import numpy as np
 from brdf_fit._optional import require
 from brdf_fit.export._colour import colour_handling, in_rec709
 from brdf_fit.export._conversion import (
-    GAIN_RANGE,
     ROUGHNESS_RANGE,
+    LogMetric,
+    best_gain,
     conversion_errors,
     conversion_grid,
     conversion_text,
-    fitted_values,
+    fitted_values_batch,
+    gain_bounds,
     judge,
     log_rms,
     search_log,
@@ -105,6 +107,7 @@ __all__ = [
     "materialx_document",
     "materialx_files",
     "openpbr_conversion",
+    "openpbr_conversions",
     "write_materialx",
     "written_values",
 ]
@@ -176,12 +179,13 @@ def check_available() -> None:
     require("MaterialX", PURPOSE)
 
 
-def openpbr_conversion(plan: Plan) -> OpenPBRConversion:
-    """Fit OpenPBR's ``specular_roughness`` and the lobe's gain to the plan's model over the scene's
-    directions (module doc) and report the error of the material written. The colours are those
-    of linear Rec.709 (:func:`.colour.in_rec709`)."""
-    refuse_conductor(plan, "openpbr_conversion (the OpenPBR dielectric; a conductor: material_conversion)")
-    plan = in_rec709(plan)
+#: Materials searched at once (each trial holds the albedo quadrature of every material:
+#: about 1.2 MB of float64 per material and array).
+CHUNK = 16
+
+
+def _openpbr_inputs(plan: Plan) -> tuple[np.ndarray, np.ndarray, float, list[str]]:
+    """``(base_color, Ks, specular_ior, clamped)`` of a dielectric plan (module doc)."""
     sm = plan.shader_model
     clamped = []
     kd = np.asarray(plan.rgb(sm.kd))
@@ -193,71 +197,100 @@ def openpbr_conversion(plan: Plan) -> OpenPBRConversion:
     if ior < 1.0:
         clamped.append(f"specular_ior: n = {ior:.6g} < 1 (the ambient medium is denser); 1 used")
         ior = 1.0
-    base = OpenPBRMaterial(
-        base_color=tuple(float(x) for x in kd),
-        specular_color=tuple(float(x) for x in ks),
-        specular_ior=ior,
-    )
-    wi, wo = conversion_grid(plan.scene)
-    target = fitted_values(plan, wi, wo)
-    cos_i = wi[:, 2]
-    specular = bool(np.any(ks > 0))
+    return kd, ks, ior, clamped
+
+
+def openpbr_conversion(plan: Plan) -> OpenPBRConversion:
+    """Fit OpenPBR's ``specular_roughness`` and the lobe's gain to the plan's model over the scene's
+    directions (module doc) and report the error of the material written. The colours are those
+    of linear Rec.709 (:func:`.colour.in_rec709`)."""
+    return openpbr_conversions([plan])[0]
+
+
+def openpbr_conversions(plans: Sequence[Plan]) -> list[OpenPBRConversion]:
+    """:func:`openpbr_conversion` of each plan (of one scene), the searches of many plans run together
+    (each plan's result is the one it has alone)."""
+    for p in plans:
+        refuse_conductor(p, "openpbr_conversion (the OpenPBR dielectric; a conductor: material_conversion)")
+    plans = [in_rec709(p) for p in plans]
+    if any(p.scene != plans[0].scene for p in plans):
+        raise ValueError("openpbr_conversions: the plans must share one scene (one grid of directions)")
+    out: list[OpenPBRConversion] = []
+    for start in range(0, len(plans), CHUNK):
+        out += _openpbr_batch(plans[start : start + CHUNK])
+    return out
+
+
+def _openpbr_batch(plans: list[Plan]) -> list[OpenPBRConversion]:
+    inputs = [_openpbr_inputs(p) for p in plans]
+    kd, ks = np.stack([x[0] for x in inputs]), np.stack([x[1] for x in inputs])
+    ior = np.array([x[2] for x in inputs])
+    base = OpenPBRMaterial(base_color=kd, specular_color=ks, specular_ior=ior)
+    scene = plans[0].scene
+    wi, wo = conversion_grid(scene)
+    target = fitted_values_batch([p.model for p in plans], wi, wo)
+    metric = LogMetric(target, wi[:, 2])
     # g Ks stays <= 1 where Ks allows: specular_color then carries the whole lobe exactly, whereas a
     # specular_weight > 1 scales F0 alone (through eta'), a different Fresnel curve.
-    k_max = float(np.max(ks))
-    gains = (GAIN_RANGE[0], min(GAIN_RANGE[1], 1.0 / k_max) if 0 < k_max <= 1 else 1.0)
+    gains = gain_bounds(np.max(ks, axis=-1))
 
-    def best_gain(spec: np.ndarray, diffuse: np.ndarray) -> tuple[float, float]:
+    def gain_at(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # specular_color scales f_spec only (E_spec is untinted), so the gain is fitted on fixed lobes
-        if not specular:
-            return 1.0, log_rms(diffuse, target, cos_i)
-        return search_log(lambda g: log_rms(g * spec + diffuse, target, cos_i), gains, scan=9, steps=30)
+        return best_gain(metric, *open_pbr_lobes(wi, wo, base.with_roughness(x)), gains)
 
-    r, _ = search_log(
-        lambda x: best_gain(*open_pbr_lobes(wi, wo, base.with_roughness(x)))[1], ROUGHNESS_RANGE
-    )
-    gain, _ = best_gain(*open_pbr_lobes(wi, wo, base.with_roughness(r)))
-    lobe = gain * ks
-    s = float(np.max(lobe))
-    weight, color = (s, lobe / s) if s > 1 else (1.0, lobe)
-    if s > 1:
-        clamped.append(
-            f"specular_color: Ks reaches {s:.6g} > 1: specular_color = Ks / max Ks, specular_weight = "
-            f"{s:.6g} (which scales F0 only)"
-        )
-    f0 = r0_from_ior(1.0, ior)
-    if weight * f0 > 0.99999:
-        clamped.append(f"specular_weight * F0 = {weight * f0:.6g} clamped to 0.99999 (as MaterialX does)")
-    mat = replace(
-        base, specular_roughness=r, specular_weight=weight, specular_color=tuple(float(x) for x in color)
-    )
-    f = open_pbr_brdf(wi, wo, mat)
-    max_abs, max_rel = conversion_errors(f, target)
-    m = float(sm.m)
-
-    def plain(x: float) -> float:  # the direct mapping: specular_color = Ks, no gain
-        return log_rms(open_pbr_brdf(wi, wo, base.with_roughness(min(x, 1.0))), target, cos_i)
-
+    r, _ = search_log(lambda x: gain_at(x)[1], ROUGHNESS_RANGE, batch=len(plans))
+    gain, _ = gain_at(r)
+    m = np.array([float(p.shader_model.m) for p in plans])
+    # the direct mappings: specular_color = Ks, no gain
     naive = {
-        "specular_roughness = sqrt(m) (alpha = m), specular_color = Ks": plain(math.sqrt(m)),
-        "specular_roughness = m, specular_color = Ks": plain(m),
+        label: metric.rms(open_pbr_brdf(wi, wo, base.with_roughness(np.minimum(x, 1.0))))
+        for label, x in (
+            ("specular_roughness = sqrt(m) (alpha = m), specular_color = Ks", np.sqrt(m)),
+            ("specular_roughness = m, specular_color = Ks", m),
+        )
     }
-    return OpenPBRConversion(
-        specular_roughness=r,
-        alpha=r * r,
-        base_color=mat.base_color,
-        specular_ior=ior,
-        specular_weight=weight,
-        specular_color=mat.specular_color,
-        specular_gain=gain,
-        rms_log=log_rms(f, target, cos_i),
-        max_abs=max_abs,
-        max_rel=max_rel,
-        samples=len(wi),
-        clamped=tuple(clamped),
-        naive_rms_log=naive,
-        verdict=judge(f, target, wi, wo, plan.scene),
-    )
+    out = []
+    for j in range(len(plans)):
+        clamped = list(inputs[j][3])
+        lobe = gain[j] * ks[j]
+        s = float(np.max(lobe))
+        weight, color = (s, lobe / s) if s > 1 else (1.0, lobe)
+        if s > 1:
+            clamped.append(
+                f"specular_color: Ks reaches {s:.6g} > 1: specular_color = Ks / max Ks, specular_weight = "
+                f"{s:.6g} (which scales F0 only)"
+            )
+        f0 = r0_from_ior(1.0, ior[j])
+        if weight * f0 > 0.99999:
+            clamped.append(f"specular_weight * F0 = {weight * f0:.6g} clamped to 0.99999 (as MaterialX does)")
+        mat = OpenPBRMaterial(
+            base_color=tuple(float(x) for x in kd[j]),
+            specular_color=tuple(float(x) for x in color),
+            specular_roughness=float(r[j]),
+            specular_weight=weight,
+            specular_ior=float(ior[j]),
+        )
+        f = open_pbr_brdf(wi, wo, mat)
+        max_abs, max_rel = conversion_errors(f, target[j])
+        out.append(
+            OpenPBRConversion(
+                specular_roughness=float(r[j]),
+                alpha=float(r[j] * r[j]),
+                base_color=mat.base_color,
+                specular_ior=float(ior[j]),
+                specular_weight=weight,
+                specular_color=mat.specular_color,
+                specular_gain=float(gain[j]),
+                rms_log=log_rms(f, target[j], wi[:, 2]),
+                max_abs=max_abs,
+                max_rel=max_rel,
+                samples=len(wi),
+                clamped=tuple(clamped),
+                naive_rms_log={k: float(v[j]) for k, v in naive.items()},
+                verdict=judge(f, target[j], wi, wo, scene),
+            )
+        )
+    return out
 
 
 def material_conversion(plan: Plan) -> OpenPBRConversion | ConductorConversion:

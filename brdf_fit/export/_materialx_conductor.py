@@ -53,7 +53,7 @@ References
 
 from __future__ import annotations
 
-import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -62,11 +62,13 @@ import numpy as np
 
 from brdf_fit.export._colour import in_rec709
 from brdf_fit.export._conversion import (
-    GAIN_RANGE,
     ROUGHNESS_RANGE,
+    LogMetric,
+    best_gain,
     conversion_errors,
     conversion_grid,
-    fitted_values,
+    fitted_values_batch,
+    gain_bounds,
     judge,
     log_rms,
     search_log,
@@ -79,6 +81,7 @@ __all__ = [
     "GraphNode",
     "conductor_bsdf_brdf",
     "conductor_conversion",
+    "conductor_conversions",
     "conductor_graph",
 ]
 
@@ -133,41 +136,44 @@ class GraphNode:
 def conductor_bsdf_brdf(
     wi: np.ndarray,
     wo: np.ndarray,
-    alpha: float,
-    ior: float,
-    extinction: float,
-    tint,
-    diffuse_color=None,
+    alpha: Any,
+    ior: Any,
+    extinction: Any,
+    tint: Any,
+    diffuse_color: Any = None,
 ) -> np.ndarray:
     """The graph's BRDF (module doc), NumPy float64, shape (N, 3), 1/sr, no cosine:
     ``tint F(ior + i extinction, wo.h) D_GGX G2 / (4 cos_i cos_o) + diffuse_color / pi``, without
-    MaterialX's energy compensation; 0 below the horizon."""
+    MaterialX's energy compensation; 0 below the horizon. A batch of B materials (``alpha``,
+    ``ior``, ``extinction`` of shape (B,), the colours (B, 3)) gives shape (B, N, 3)."""
     wi, wo = np.asarray(wi, float), np.asarray(wo, float)
     ci, co = wi[:, 2], wo[:, 2]
     ok = (ci > 0) & (co > 0)
     ci_s, co_s = np.where(ok, ci, 1.0), np.where(ok, co, 1.0)  # below the horizon: 0, set below
     h = wi + wo
     h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-300)  # wi = -wo: masked below
+    ior, extinction = np.asarray(ior, float)[..., None], np.asarray(extinction, float)[..., None]
     with jax.enable_x64(True):
-        f = np.asarray(fresnel_conductor(np.sum(wo * h, axis=-1), float(ior), float(extinction)), float)
-    lobe = f * ggx_lobe(ci_s, co_s, h[:, 2], alpha)
-    out = lobe[:, None] * np.asarray(tint, float)[None, :]
+        f = np.asarray(fresnel_conductor(np.sum(wo * h, axis=-1), ior, extinction), float)
+    lobe = f * ggx_lobe(ci_s, co_s, h[:, 2], np.asarray(alpha, float)[..., None])
+    out = lobe[..., None] * np.asarray(tint, float)[..., None, :]
     if diffuse_color is not None:
-        out = out + np.asarray(diffuse_color, float)[None, :] / np.pi
+        out = out + np.asarray(diffuse_color, float)[..., None, :] / np.pi
     return np.where(ok[:, None], out, 0.0)
 
 
-def conductor_conversion(plan: Plan) -> ConductorConversion:
-    """Fit the graph's roughness and the gain on Ks to a conductor plan over the scene's directions
-    (module doc) and report the error of the graph written, in linear Rec.709 (:func:`.colour.in_rec709`)."""
-    plan = in_rec709(plan)
+#: Materials searched at once (each trial is an array of (materials, directions, 3) float64).
+CHUNK = 32
+
+
+def _inputs(plan: Plan) -> tuple[float, float, np.ndarray, np.ndarray | None, list[str]]:
+    """``(n, k, Ks, Kd or None, clamped)`` of a conductor plan (module doc)."""
     fitted = plan.model
     if fitted.fresnel != "conductor":
         raise ValueError(
             f"conductor_conversion: needs a conductor fit (fresnel='conductor'), got {fitted.fresnel!r}"
         )
     sm = plan.shader_model
-    n, k = float(fitted.n), float(fitted.k)  # the fit's own index, whatever Fresnel form the shader uses
     ks = np.asarray(plan.rgb(sm.ks))
     clamped = []
     kd = None
@@ -176,34 +182,72 @@ def conductor_conversion(plan: Plan) -> ConductorConversion:
         if np.any(kd > 1):
             clamped.append(f"oren_nayar_diffuse_bsdf color: Kd {kd.tolist()} clamped to 1")
             kd = np.minimum(kd, 1.0)
-    wi, wo = conversion_grid(plan.scene)
-    target = fitted_values(plan, wi, wo)
-    cos_i = wi[:, 2]
-    diffuse = conductor_bsdf_brdf(wi, wo, 1.0, n, k, (0.0,) * 3, kd)
-    k_max = float(np.max(ks))
-    gains = (GAIN_RANGE[0], min(GAIN_RANGE[1], 1.0 / k_max) if 0 < k_max <= 1 else 1.0)
+    # the fit's own index, whatever Fresnel form the shader uses
+    return float(fitted.n), float(fitted.k), ks, kd, clamped
 
-    def lobe(r: float) -> np.ndarray:
+
+def conductor_conversion(plan: Plan) -> ConductorConversion:
+    """Fit the graph's roughness and the gain on Ks to a conductor plan over the scene's directions
+    (module doc) and report the error of the graph written, in linear Rec.709 (:func:`.colour.in_rec709`)."""
+    return conductor_conversions([plan])[0]
+
+
+def conductor_conversions(plans: Sequence[Plan]) -> list[ConductorConversion]:
+    """:func:`conductor_conversion` of each plan (of one scene), the searches of many plans run
+    together (each plan's result is the one it has alone)."""
+    plans = [in_rec709(p) for p in plans]
+    if any(p.scene != plans[0].scene for p in plans):
+        raise ValueError("conductor_conversions: the plans must share one scene (one grid of directions)")
+    out: list[ConductorConversion] = []
+    for start in range(0, len(plans), CHUNK):
+        out += _batch(plans[start : start + CHUNK])
+    return out
+
+
+def _batch(plans: list[Plan]) -> list[ConductorConversion]:
+    inputs = [_inputs(p) for p in plans]
+    n, k = np.array([x[0] for x in inputs]), np.array([x[1] for x in inputs])
+    ks = np.stack([x[2] for x in inputs])
+    kd = np.stack([np.zeros(3) if x[3] is None else x[3] for x in inputs])  # 0 adds nothing
+    scene = plans[0].scene
+    wi, wo = conversion_grid(scene)
+    target = fitted_values_batch([p.model for p in plans], wi, wo)
+    metric = LogMetric(target, wi[:, 2])
+    diffuse = conductor_bsdf_brdf(wi, wo, np.ones(len(plans)), n, k, np.zeros_like(ks), kd)
+    gains = gain_bounds(np.max(ks, axis=-1))
+
+    def lobe(r: np.ndarray) -> np.ndarray:
         return conductor_bsdf_brdf(wi, wo, r * r, n, k, ks)
 
-    def best_gain(spec: np.ndarray) -> tuple[float, float]:
-        if k_max <= 0:
-            return 1.0, log_rms(diffuse, target, cos_i)
-        return search_log(lambda g: log_rms(g * spec + diffuse, target, cos_i), gains, scan=9, steps=30)
-
-    r, _ = search_log(lambda x: best_gain(lobe(x))[1], ROUGHNESS_RANGE)
-    gain, _ = best_gain(lobe(r))
-    f = gain * lobe(r) + diffuse
-    rms = log_rms(f, target, cos_i)
-    max_abs, max_rel = conversion_errors(f, target)
-    m = float(sm.m)
+    r, _ = search_log(
+        lambda x: best_gain(metric, lobe(x), diffuse, gains)[1], ROUGHNESS_RANGE, batch=len(plans)
+    )
+    gain, _ = best_gain(metric, lobe(r), diffuse, gains)
+    m = np.array([float(p.shader_model.m) for p in plans])
     naive = {
-        label: log_rms(lobe(min(x, 1.0)) + diffuse, target, cos_i)
+        label: metric.rms(lobe(np.minimum(x, 1.0)) + diffuse)
         for label, x in (
-            ("specular_roughness = sqrt(m) (alpha = m), tint = Ks", math.sqrt(m)),
+            ("specular_roughness = sqrt(m) (alpha = m), tint = Ks", np.sqrt(m)),
             ("specular_roughness = m, tint = Ks", m),
         )
     }
+    out = []
+    for j, p in enumerate(plans):
+        f = gain[j] * lobe(r[j : j + 1])[0] + diffuse[j]
+        errors = {key: float(v[j]) for key, v in naive.items()}
+        out.append(_result(p, inputs[j], float(r[j]), float(gain[j]), f, target[j], errors))
+    return out
+
+
+def _result(
+    plan: Plan, inputs: tuple, r: float, gain: float, f: np.ndarray, target: np.ndarray, naive: dict
+) -> ConductorConversion:
+    """One plan's :class:`ConductorConversion`, with its notes (module doc)."""
+    wi, wo = conversion_grid(plan.scene)
+    rms = log_rms(f, target, wi[:, 2])
+    max_abs, max_rel = conversion_errors(f, target)
+    n, k, ks, kd, clamped = inputs
+    m = float(plan.shader_model.m)
     tint = tuple(float(x) for x in gain * ks)
     f1 = conductor_f0(n, k)
     f0 = tuple(float(x) * f1 for x in tint)
@@ -216,7 +260,7 @@ def conductor_conversion(plan: Plan) -> ConductorConversion:
         f"max_abs = {max_abs:.4g} 1/sr, max_rel = {max_rel:.4g}",
         "MaterialX's GGX energy compensation (1 + F (1 - E_ss) / E_ss) is not in the reported error",
     ]
-    if kd is not None and fitted.coated:
+    if kd is not None and plan.model.coated:
         notes.append(
             "the coated fit's diffuse (1 - F) Kd / pi is written as Kd / pi (oren_nayar_diffuse_bsdf, "
             "roughness 0) added to the conductor lobe: counted in the error"

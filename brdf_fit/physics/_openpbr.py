@@ -59,6 +59,7 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import jax
 import numpy as np
@@ -86,6 +87,10 @@ class OpenPBRMaterial:
 
     Defaults are those of ``ND_open_pbr_surface_surfaceshader`` (MaterialX 1.39). Colours are
     linear RGB in [0, 1]; ``specular_ior`` is the index relative to the ambient medium.
+
+    A batch of B materials holds arrays: ``specular_roughness``, ``specular_ior`` and
+    ``specular_weight`` of shape (B,), the colours (B, 3); the functions below then return a leading
+    axis of B (the other inputs stay scalars).
     """
 
     base_weight: float = 1.0
@@ -98,12 +103,14 @@ class OpenPBRMaterial:
     specular_ior: float = 1.5
 
     @property
-    def alpha(self) -> float:
-        """GGX alpha = ``specular_roughness^2`` ("Microfacet model")."""
-        return float(self.specular_roughness) ** 2
+    def alpha(self) -> Any:
+        """GGX alpha = ``specular_roughness^2`` ("Microfacet model"): a float, or an array for a batch."""
+        r = np.asarray(self.specular_roughness, float)
+        return float(r) ** 2 if r.ndim == 0 else r * r
 
-    def with_roughness(self, roughness: float) -> OpenPBRMaterial:
-        return replace(self, specular_roughness=float(roughness))
+    def with_roughness(self, roughness: Any) -> OpenPBRMaterial:
+        r = np.asarray(roughness, float)
+        return replace(self, specular_roughness=float(r) if r.ndim == 0 else r)
 
 
 def fresnel_dielectric(cos_theta, eta):
@@ -135,17 +142,24 @@ def _half(wi, wo):
     return h / np.linalg.norm(h, axis=-1, keepdims=True)
 
 
+def _lead(x, axes: int) -> np.ndarray:
+    """``x`` (a scalar, or an array over a batch) with ``axes`` trailing axes of length 1 added."""
+    x = np.asarray(x, float)
+    return x.reshape(x.shape + (1,) * axes)
+
+
 def specular_brdf(wi, wo, mat: OpenPBRMaterial):
-    """The tinted specular lobe ``C F D G2 / (4 (n.wi)(n.wo))``, shape (N, 3), 1/sr."""
+    """The tinted specular lobe ``C F D G2 / (4 (n.wi)(n.wo))``, shape (N, 3) (a batch: (B, N, 3)), 1/sr."""
     wi, wo = np.asarray(wi, float), np.asarray(wo, float)
     ci, co = wi[:, 2], wo[:, 2]
     ok = (ci > 0) & (co > 0)
     ci_s, co_s = np.where(ok, ci, 1.0), np.where(ok, co, 1.0)  # below the horizon: 0, set below
     h = _half(wi, wo)
-    a = mat.alpha
-    f = fresnel_dielectric(np.sum(wo * h, axis=-1), modulated_ior(mat.specular_ior, mat.specular_weight))
-    lobe = f * ggx_lobe(ci_s, co_s, h[:, 2], a)
-    return np.where(ok[:, None], lobe[:, None] * np.asarray(mat.specular_color, float)[None, :], 0.0)
+    eta = _lead(modulated_ior(mat.specular_ior, mat.specular_weight), 1)
+    f = fresnel_dielectric(np.sum(wo * h, axis=-1), eta)
+    lobe = f * ggx_lobe(ci_s, co_s, h[:, 2], _lead(mat.alpha, 1))
+    color = np.asarray(mat.specular_color, float)[..., None, :]
+    return np.where(ok[:, None], lobe[..., None] * color, 0.0)
 
 
 def specular_albedo(cos_o, mat: OpenPBRMaterial, *, n_u: int = 48, n_phi: int = 24):
@@ -163,21 +177,21 @@ def specular_albedo(cos_o, mat: OpenPBRMaterial, *, n_u: int = 48, n_phi: int = 
     x, w = np.polynomial.legendre.leggauss(n_u)
     u, wu = 0.5 * (x + 1.0), 0.5 * w
     phi = np.pi * (np.arange(n_phi) + 0.5) / n_phi
-    a = mat.alpha
+    a = _lead(mat.alpha, 1)  # a batch: (B, 1), against u's axis
     tan2 = a * a * u / (1.0 - u)
     ch = 1.0 / np.sqrt(1.0 + tan2)
     sh = np.sqrt(1.0 - ch * ch)
-    hx = sh[:, None] * np.cos(phi)[None, :]  # (n_u, n_phi)
-    hz = np.broadcast_to(ch[:, None], hx.shape)
+    hx = sh[..., None, :, None] * np.cos(phi)  # (..., 1, n_u, n_phi), against co's axis
+    hz = ch[..., None, :, None]
     so = np.sqrt(1.0 - co * co)[:, None, None]
-    oh = so * hx[None] + co[:, None, None] * hz[None]  # wo = (so, 0, co)
-    ci = 2.0 * oh * hz[None] - co[:, None, None]
+    oh = so * hx + co[:, None, None] * hz  # wo = (so, 0, co); (..., K, n_u, n_phi)
+    ci = 2.0 * oh * hz - co[:, None, None]
     ok = (oh > 0) & (ci > 0)
-    eta = modulated_ior(mat.specular_ior, mat.specular_weight)
-    g = smith_g2(np.where(ok, ci, 1.0), co[:, None, None], a)
-    integrand = np.where(ok, fresnel_dielectric(oh, eta) * g * oh / (co[:, None, None] * hz[None]), 0.0)
+    eta = _lead(modulated_ior(mat.specular_ior, mat.specular_weight), 3)
+    g = smith_g2(np.where(ok, ci, 1.0), co[:, None, None], _lead(mat.alpha, 3))
+    integrand = np.where(ok, fresnel_dielectric(oh, eta) * g * oh / (co[:, None, None] * hz), 0.0)
     # φ over [0, 2 pi) is twice [0, pi]: the 1/(2 pi) and the 2 leave pi / n_phi per node.
-    return np.einsum("kij,i->k", integrand, wu) / n_phi
+    return np.einsum("...kij,i->...k", integrand, wu) / n_phi
 
 
 def open_pbr_lobes(wi, wo, mat: OpenPBRMaterial, *, albedo_points: int = 129):
@@ -202,10 +216,13 @@ def open_pbr_lobes(wi, wo, mat: OpenPBRMaterial, *, albedo_points: int = 129):
     wi, wo = np.asarray(wi, float), np.asarray(wo, float)
     co = wo[:, 2]
     nodes = np.linspace(0.0, 1.0, albedo_points) ** 2
-    e = np.interp(np.clip(co, 0.0, 1.0), nodes, specular_albedo(nodes, mat))
+    albedo = specular_albedo(nodes, mat)
+    c = np.clip(co, 0.0, 1.0)
+    rows = np.atleast_2d(albedo)  # one interpolation per material of a batch
+    e = np.stack([np.interp(c, nodes, a) for a in rows]).reshape(albedo.shape[:-1] + c.shape)
     ok = (wi[:, 2] > 0) & (co > 0)
-    diffuse = (1.0 - e)[:, None] * (mat.base_weight * np.asarray(mat.base_color, float) / np.pi)[None, :]
-    return specular_brdf(wi, wo, mat), np.where(ok[:, None], diffuse, 0.0)
+    kd = mat.base_weight * np.asarray(mat.base_color, float)[..., None, :] / np.pi
+    return specular_brdf(wi, wo, mat), np.where(ok[:, None], (1.0 - e)[..., None] * kd, 0.0)
 
 
 def open_pbr_brdf(wi, wo, mat: OpenPBRMaterial, *, albedo_points: int = 129):
