@@ -1,7 +1,10 @@
 """Exports that take maps (brdf_fit.export.write_map_export, brdf-fit export MAPS/maps.json): each
 document checked by its format's own validator (the Khronos glTF-Validator, MaterialX's
 Document.validate, pxr.Usd), textures of constant maps against the single-material exporters of
-the same parameters, a roughness texture following two regions of m, and one run through fit_maps."""
+the same parameters, a roughness texture following two regions of m, and one run through fit_maps;
+maps of many random materials against each texel's own single-material conversion (the response
+surface, and a stand-in conversion known everywhere for its regimes), and one-channel (Y), Schlick
+and conductor maps through every target against the single-material export of their texels."""
 
 from __future__ import annotations
 

@@ -4,28 +4,36 @@
 as the single-material export converts one material, and writes 8-bit PNG textures at the maps'
 resolution, the target's document and ``conversion.json``:
 
-- ``gltf``: a glTF 2.0 ``.gltf`` with one quad mesh (:mod:`.maps_gltf`);
-- ``materialx``: a MaterialX 1.39 ``open_pbr_surface`` fed by ``image`` nodes (:mod:`.maps_materialx`);
+- ``gltf``: a glTF 2.0 ``.gltf`` with one quad mesh (:mod:`.maps_gltf`; a conductor's maps: the
+  closest metal);
+- ``materialx``: a MaterialX 1.39 ``open_pbr_surface`` fed by ``image`` nodes (:mod:`.maps_materialx`;
+  a conductor's: the ``conductor_bsdf`` graph of the single-material export, :mod:`.maps_conductor`);
 - ``usd``: a ``.usda`` layer with a ``UsdPreviewSurface`` fed by ``UsdUVTexture`` shaders, on a quad
-  mesh (:mod:`.maps_usd`).
+  mesh (:mod:`.maps_usd`; a conductor's: the preview surface's metal).
 
-The roughness. The single-material export fits the target's roughness by a one-dimensional search
-over the scene's directions (:func:`.conversion.search_log` in :func:`.gltf.gltf_conversion` and
-:func:`.materialx.openpbr_conversion`): about a second per material, far too slow for the 16
-million texels of a 4096 x 4096 map. So the roughness is tabulated over m alone:
-values of m (:data:`TABLE_POINTS`) spaced evenly in log m over the converged texels' range, each
-converted by the single-material conversion with the other parameters at the converged texels'
-medians, and interpolated in log m per texel (the OpenPBR conversion's gain on Ks likewise). The table is
-checked against the exact per-material conversion of a random subsample of the texels (up to
-``check_texels``), and the largest difference of roughness is reported. That check shows the limit
-of a table over m alone: at m = 0.1 and 0.3 with grey Kd and Ks, Kd from 0 to 0.8 and Ks from 0.1
-to 1 move the fitted glTF roughness by at most 0.004 (about an 8-bit step) and n from 1.3 to 1.5
-by 0.016, but on maps of random m (0.1-0.4), coloured Kd (0.1-0.5) and Ks (0.2-0.8) and n
-(1.4-1.6) the table is off by up to 0.056: where the maps vary in more than m, the table needs
-those parameters too (not done).
+Maps of one channel (Y) are grey in every target; maps of any Fresnel form (exact, Schlick,
+conductor) convert as the single-material export converts that form.
+
+The roughness (and the MaterialX gain on Ks). The single-material export fits the target's
+roughness by a one-dimensional search over the scene's directions (:func:`.conversion.search_log`
+in :func:`.gltf.gltf_conversion`, :func:`.materialx.openpbr_conversion` and
+:func:`.materialx_conductor.conductor_conversion`). Searched for many texels together
+(:func:`.gltf.gltf_conversions` and its peers) it costs about 0.1 s per texel for glTF and 1 s for
+MaterialX (two busy cores): hours for the million texels of a 1024 x 1024 map, so only maps of at
+most ``surface_texels`` (128) distinct texels are converted texel by texel. The others take a
+response surface fitted to the exact conversion of that many texels (:mod:`.maps_surface`): a
+polynomial in the parameters the conversion depends on (log m, n, ``max Ks``, the ratios ``Ks_c /
+max Ks``, the mean Kd, log k), one per regime of values at a bound of their range. On maps of
+random m (0.1-0.4), coloured Kd (0.1-0.5), Ks (0.2-0.8) and n (1.4-1.6) it is within 0.001 of
+the exact glTF roughness (a quarter of an 8-bit step; a table over m alone, with the other
+parameters at their medians, was off by up to 0.056, Ks's colour moving the roughness by up to
+0.07), and within 0.003 of the MaterialX roughness and 0.03 of its gain. ``held_out_texels`` (32)
+texels more, converted exactly, check it, and ``conversion.json`` reports the largest difference
+(``surface_vs_exact_max_abs``) with the surfaces' leave-one-out errors.
 
 What is not per texel. glTF has no texture for ``KHR_materials_ior`` (a scalar ``ior``), so every
-target writes one index: the median n of the converged texels; the error that makes is in the
+target writes one index for dielectric maps: the median n of the converged texels (a conductor's n
+and k are textures of the MaterialX graph); the error that makes is in the
 conversion error of each texel (which compares against the texel's own fit). Texels whose status is
 not ``converged`` (their parameters are NaN or unusable) take the median parameters of the converged
 texels, a neutral fallback, and are counted.

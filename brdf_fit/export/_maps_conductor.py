@@ -64,9 +64,7 @@ MATERIALX_FILES = (
 
 def conductor_texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
     """The conductor graph's inputs per texel as textures (module doc); shared with the USD target."""
-    from brdf_fit.export._conversion import ROUGHNESS_RANGE, gain_bounds
-    from brdf_fit.export._maps_materialx import _bounds
-    from brdf_fit.export._maps_surface import convert_texels
+    from brdf_fit.export._maps_surface import convert_texels, value_ranges
     from brdf_fit.export._materialx_conductor import conductor_bsdf_brdf, conductor_conversions
 
     def convert(idx: np.ndarray) -> dict[str, np.ndarray]:
@@ -76,7 +74,7 @@ def conductor_texture_set(texels: Texels, scene: Scene, **surface: int) -> Textu
             "specular_gain": np.array([c.specular_gain for c in cs]),
         }
 
-    conv = convert_texels(texels, convert, _bounds(texels, ROUGHNESS_RANGE, gain_bounds), **surface)
+    conv = convert_texels(texels, convert, value_ranges(texels), **surface)
     rough, gain = conv.values["specular_roughness"], conv.values["specular_gain"]
     tint = gain[..., None] * np.maximum(texels.ks, 0.0)
     clamped = {

@@ -8,7 +8,8 @@ puts per-texel values (specification 2.0, section 3.9.2 "Metallic-Roughness Mate
   with the sRGB opto-electronic transfer function"): Kd, clamped to 1;
 - ``metallicRoughnessTexture`` (``metallic_roughness.png``, linear: "the metalness values are
   sampled from the B channel. The roughness values are sampled from the G channel"): G the
-  roughness from the table over m (:mod:`.maps`), B 0 for a dielectric;
+  roughness of :func:`.gltf.gltf_conversion` per texel (exact, or from the response surface of
+  :mod:`.maps_surface`), B 0 for a dielectric;
 - ``KHR_materials_specular`` (its specification, "Extending Materials"): ``specularTexture``
   (``specular.png``, linear, the factor in its A channel) ``max Ks``, clamped to 1;
   ``specularColorTexture`` (``specular_color.png``, sRGB) ``Ks / max Ks``;
@@ -56,16 +57,15 @@ def files(conductor: bool) -> tuple[str, ...]:
 
 def texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
     """The glTF textures of ``texels`` (module doc) and how to check them (:class:`.maps.TextureSet`)."""
-    from brdf_fit.export._conversion import ROUGHNESS_RANGE
     from brdf_fit.export._gltf import gltf_brdf, gltf_conversions, gltf_metal_brdf
-    from brdf_fit.export._maps_surface import convert_texels
+    from brdf_fit.export._maps_surface import convert_texels, value_ranges
 
     def convert(idx: np.ndarray) -> dict[str, np.ndarray]:
         return {
             "roughness": np.array([c.roughness for c in gltf_conversions(texel_plans(texels, idx, scene))])
         }
 
-    conv = convert_texels(texels, convert, lambda name, idx: ROUGHNESS_RANGE, **surface)
+    conv = convert_texels(texels, convert, value_ranges(texels), **surface)
     mr = np.zeros((*texels.shape, 3), np.uint8)
     mr[..., 1] = linear_codes(conv.values["roughness"])
     if texels.fresnel == "conductor":

@@ -12,8 +12,9 @@ default ``texcoord`` of the geometry's first UV set):
   a per-texel weight would need its own texture);
 - ``specular_roughness`` <- ``specular_roughness.png`` (a ``float`` image: data, no colour space).
 
-The roughness and the gain are tabulated over m with :func:`.materialx.openpbr_conversion` and
-interpolated per texel (:mod:`.maps`); ``specular_ior`` is one value, the converted texels' median
+The roughness and the gain are those of :func:`.materialx.openpbr_conversion` per texel (exact, or
+from the response surface of :mod:`.maps_surface`, one per regime: the gain at its bound
+``1 / max Ks`` or within its range); ``specular_ior`` is one value, the converted texels' median
 n (as for glTF, :mod:`.maps`); ``base_weight = 1``, ``base_metalness = 0``,
 ``base_diffuse_roughness = 0`` and ``specular_weight = 1`` as in the single-material document.
 """
@@ -44,8 +45,7 @@ NAME = "brdf_fit_maps"
 
 def openpbr_texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
     """The OpenPBR inputs per texel as textures (module doc); shared with the USD target."""
-    from brdf_fit.export._conversion import ROUGHNESS_RANGE, gain_bounds
-    from brdf_fit.export._maps_surface import convert_texels
+    from brdf_fit.export._maps_surface import convert_texels, value_ranges
     from brdf_fit.export._materialx import openpbr_conversions
     from brdf_fit.physics import OpenPBRMaterial, open_pbr_brdf
 
@@ -56,7 +56,7 @@ def openpbr_texture_set(texels: Texels, scene: Scene, **surface: int) -> Texture
             "specular_gain": np.array([c.specular_gain for c in cs]),
         }
 
-    conv = convert_texels(texels, convert, _bounds(texels, ROUGHNESS_RANGE, gain_bounds), **surface)
+    conv = convert_texels(texels, convert, value_ranges(texels), **surface)
     rough, gain = conv.values["specular_roughness"], conv.values["specular_gain"]
     lobe = gain[..., None] * np.maximum(texels.ks, 0.0)
     clamped = {
@@ -93,17 +93,6 @@ def openpbr_texture_set(texels: Texels, scene: Scene, **surface: int) -> Texture
         "specular_ior": ior,
     }
     return TextureSet(images, decoded, constants, conv.report, clamped, brdf, notes)
-
-
-def _bounds(texels: Texels, roughness: tuple[float, float], gain_bounds):
-    """The ranges of the MaterialX conversions' values per texel: the roughness's, and the gain's
-    (``g Ks <= 1`` where Ks allows, :func:`.conversion.gain_bounds`)."""
-    lo, hi = gain_bounds(np.max(texels.ks, axis=-1).reshape(-1))
-
-    def bounds(name: str, idx: np.ndarray) -> tuple[Any, Any]:
-        return (lo[idx], hi[idx]) if name == "specular_gain" else roughness
-
-    return bounds
 
 
 def texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:

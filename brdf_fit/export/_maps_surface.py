@@ -2,20 +2,33 @@
 
 The single-material conversion of a target (:func:`.gltf.gltf_conversions`,
 :func:`.materialx.openpbr_conversions`, :func:`.materialx_conductor.conductor_conversions`) is a
-search over the scene's directions, a tenth of a second to a second per material even when many
-are searched together: too slow for every texel of a large map. :func:`convert_texels` therefore
+search over the scene's directions, about 0.1 s per material for glTF and 1 s for MaterialX even
+when many are searched together: too slow for every texel of a large map. :func:`convert_texels`
+therefore
 
 - converts every distinct texel exactly when there are at most ``samples`` of them (a map of a
   few materials);
-- otherwise converts ``samples`` texels exactly, spread over the maps' range by farthest-point
-  sampling in the coordinates below, and fits to them, for each converted value, a response
-  surface (Box & Wilson 1951): a least-squares polynomial of total degree 1 to 3 in the
-  coordinates, or the value of the nearest sample, whichever has the smallest leave-one-out error
-  (the error of predicting each sample from the others, exact for least squares through the hat
-  matrix: Hastie, Tibshirani & Friedman 2009, *The Elements of Statistical Learning*, 2nd ed.,
-  eq. 7.52). The sampled texels keep their exact values; the rest take the surface's, clipped to
-  the conversion's range. ``held_out`` more texels, not sampled, are converted exactly to check
-  the surface.
+- otherwise converts ``samples`` texels exactly and fits to them, for each converted value, a
+  response surface (Box & Wilson 1951, "On the experimental attainment of optimum conditions",
+  J. R. Stat. Soc. B 13(1)): a least-squares polynomial of total degree 1 to 3 in the coordinates
+  below (scaled to [-1, 1] over the converged texels), or the value of the nearest sample,
+  whichever has the smallest leave-one-out error (the error of predicting each sample from the
+  others, exact for least squares through the hat matrix: Hastie, Tibshirani & Friedman 2009,
+  *The Elements of Statistical Learning*, 2nd ed., section 7.10, eq. 7.52). The sampled texels
+  keep their exact values, the others take the surface's, clipped to the value's range;
+  ``held_out`` texels more, not sampled, are converted exactly to check it.
+
+The samples. Half are spread over the coordinates by farthest-point sampling (over a random
+subset of the converged texels and each coordinate's extremes); the other half go to the regimes
+(below) in proportion to their texels times their first surfaces' leave-one-out error, each share
+spread the same way, away from the samples so far.
+
+The regimes. A value held at a bound of its range (the MaterialX gain at ``1 / max Ks``, which
+keeps ``g Ks <= 1``) is smooth on either side of where the bound takes over, but the meeting is a
+kink, which one polynomial smooths over (an error of 0.01 in the roughness there). So each texel
+is placed, for each value some sample holds at a bound, below, within or above the range (where a
+surface fitted to the samples within the range, extrapolated, puts it), and each regime gets its
+own surfaces; the value at a bound is the bound.
 
 The coordinates are the parameters the conversions depend on, measured on maps of random m
 (0.1-0.4), n (1.4-1.6) and per-channel Kd (0.1-0.5) and Ks (0.2-0.8): log m, n, ``max Ks``, the
@@ -23,8 +36,10 @@ two smaller ratios ``Ks_c / max Ks`` (sorted: the conversions treat the channels
 Kd, and log k for a conductor. Over those maps the glTF roughness moves by 0.2 with m, up to 0.07
 with the Ks ratios (glTF's specular colour scales F0 only, so a coloured Ks changes the lobe's
 shape), 0.005 with n, 0.003 with Kd and 0.002 with ``max Ks``; the colour of Kd at a given mean
-changes it by less than 1e-4, and a cubic in these coordinates predicts it to 7e-4 (held out).
-A coordinate that does not vary over the converged texels is left out.
+changes it by less than 1e-4. The surface of 128 samples is then within 0.001 of the exact glTF
+roughness on 768 such texels; for MaterialX, within 0.003 of the roughness and 0.03 of the gain
+(the gain within its range is the harder part). A coordinate that does not vary over the
+converged texels is left out.
 """
 
 from __future__ import annotations
@@ -38,7 +53,14 @@ import numpy as np
 
 from brdf_fit.export._maps import Texels
 
-__all__ = ["HELD_OUT_TEXELS", "SURFACE_TEXELS", "TexelConversion", "convert_texels", "surface_coordinates"]
+__all__ = [
+    "HELD_OUT_TEXELS",
+    "SURFACE_TEXELS",
+    "TexelConversion",
+    "convert_texels",
+    "surface_coordinates",
+    "value_ranges",
+]
 
 #: Texels converted exactly for the surface (and the most texels converted all exactly).
 SURFACE_TEXELS = 128
@@ -46,7 +68,7 @@ SURFACE_TEXELS = 128
 HELD_OUT_TEXELS = 32
 #: Candidates of the farthest-point sampling, at most (plus each coordinate's extremes).
 CANDIDATES = 20000
-#: Polynomial degrees tried; a degree needs more samples than ``TERMS_PER_SAMPLE`` times its terms.
+#: Polynomial degrees tried; a degree needs at least ``SAMPLES_PER_TERM`` samples per term.
 DEGREES = (1, 2, 3)
 SAMPLES_PER_TERM = 1.3
 #: Samples a regime needs for a surface of its own (else the surface of all samples serves it).
@@ -79,6 +101,20 @@ def surface_coordinates(texels: Texels) -> tuple[list[str], np.ndarray]:
     if texels.k is not None:
         coords["log k"] = np.log(np.maximum(texels.k, 1e-6))  # k = 0: a dielectric's, finite here
     return list(coords), np.stack(list(coords.values()), axis=-1)
+
+
+def value_ranges(texels: Texels) -> Callable[[str, np.ndarray], tuple[Any, Any]]:
+    """The ``bounds`` of :func:`convert_texels` for the targets' values: a roughness's
+    :data:`.conversion.ROUGHNESS_RANGE`; the MaterialX gain's per texel, ``g Ks <= 1`` where Ks
+    allows (:func:`.conversion.gain_bounds`)."""
+    from brdf_fit.export._conversion import ROUGHNESS_RANGE, gain_bounds
+
+    lo, hi = gain_bounds(np.max(texels.ks, axis=-1).reshape(-1))
+
+    def bounds(name: str, idx: np.ndarray) -> tuple[Any, Any]:
+        return (lo[idx], hi[idx]) if name == "specular_gain" else ROUGHNESS_RANGE
+
+    return bounds
 
 
 def _parameters(texels: Texels) -> np.ndarray:
