@@ -27,7 +27,7 @@ max Ks``, the mean Kd, log k), one per regime of values at a bound of their rang
 random m (0.1-0.4), coloured Kd (0.1-0.5), Ks (0.2-0.8) and n (1.4-1.6) it is within 0.001 of
 the exact glTF roughness (a quarter of an 8-bit step; a table over m alone, with the other
 parameters at their medians, was off by up to 0.056, Ks's colour moving the roughness by up to
-0.07), and within 0.003 of the MaterialX roughness and 0.03 of its gain. ``held_out_texels`` (32)
+0.07), and within 0.003 of the MaterialX roughness and 0.05 of its gain. ``held_out_texels`` (32)
 texels more, converted exactly, check it, and ``conversion.json`` reports the largest difference
 (``surface_vs_exact_max_abs``) with the surfaces' leave-one-out errors.
 

@@ -37,7 +37,7 @@ Kd, and log k for a conductor. Over those maps the glTF roughness moves by 0.2 w
 with the Ks ratios (glTF's specular colour scales F0 only, so a coloured Ks changes the lobe's
 shape), 0.005 with n, 0.003 with Kd and 0.002 with ``max Ks``; the colour of Kd at a given mean
 changes it by less than 1e-4. The surface of 128 samples is then within 0.001 of the exact glTF
-roughness on 768 such texels; for MaterialX, within 0.003 of the roughness and 0.03 of the gain
+roughness on 768 such texels; for MaterialX, within 0.003 of the roughness and 0.05 of the gain
 (the gain within its range is the harder part). A coordinate that does not vary over the
 converged texels is left out.
 """
