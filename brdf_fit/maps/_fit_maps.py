@@ -200,8 +200,8 @@ def _parameter_names(opts: FitOptions, channels: tuple[str, ...]) -> list[str]:
 
 def _bands_to_fit(cap, rows: int, done: set) -> Iterator[tuple[int, int, np.ndarray, np.ndarray]]:
     """The capture's bands whose tiles are not finished. (A PNG is one zlib stream: its finished
-    bands are decoded on the way past; an EXR band is read only when it is needed.)"""
-    if all(kind == "exr" for kind in cap.kinds):
+    bands are decoded on the way past; an EXR or TIFF band is read only when it is needed.)"""
+    if all(kind == "exr" or kind.startswith("tiff") for kind in cap.kinds):
         for y0 in range(0, cap.height, rows):
             y1 = min(cap.height, y0 + rows)
             if (y0, y1) not in done:
