@@ -46,7 +46,6 @@ from brdf_fit.export._maps import (
     linear_codes,
     scaled_codes16,
     srgb_codes,
-    texel_plans,
 )
 from brdf_fit.export._scene import Scene
 
@@ -64,18 +63,10 @@ MATERIALX_FILES = (
 
 def conductor_texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
     """The conductor graph's inputs per texel as textures (module doc); shared with the USD target."""
-    from brdf_fit.export._maps_surface import convert_texels, value_ranges
+    from brdf_fit.export._maps_surface import roughness_and_gain
     from brdf_fit.export._materialx_conductor import conductor_bsdf_brdf, conductor_conversions
 
-    def convert(idx: np.ndarray) -> dict[str, np.ndarray]:
-        cs = conductor_conversions(texel_plans(texels, idx, scene))
-        return {
-            "specular_roughness": np.array([c.specular_roughness for c in cs]),
-            "specular_gain": np.array([c.specular_gain for c in cs]),
-        }
-
-    conv = convert_texels(texels, convert, value_ranges(texels), **surface)
-    rough, gain = conv.values["specular_roughness"], conv.values["specular_gain"]
+    rough, gain, conv = roughness_and_gain(texels, scene, conductor_conversions, **surface)
     tint = gain[..., None] * np.maximum(texels.ks, 0.0)
     clamped = {
         "tint (g Ks > 1)": int(np.sum(np.any(tint > 1.0, axis=-1))),

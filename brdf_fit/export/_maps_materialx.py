@@ -32,7 +32,6 @@ from brdf_fit.export._maps import (
     from_srgb_codes,
     linear_codes,
     srgb_codes,
-    texel_plans,
 )
 from brdf_fit.export._scene import Scene
 
@@ -45,19 +44,11 @@ NAME = "brdf_fit_maps"
 
 def openpbr_texture_set(texels: Texels, scene: Scene, **surface: int) -> TextureSet:
     """The OpenPBR inputs per texel as textures (module doc); shared with the USD target."""
-    from brdf_fit.export._maps_surface import convert_texels, value_ranges
+    from brdf_fit.export._maps_surface import roughness_and_gain
     from brdf_fit.export._materialx import openpbr_conversions
     from brdf_fit.physics import OpenPBRMaterial, open_pbr_brdf
 
-    def convert(idx: np.ndarray) -> dict[str, np.ndarray]:
-        cs = openpbr_conversions(texel_plans(texels, idx, scene))
-        return {
-            "specular_roughness": np.array([c.specular_roughness for c in cs]),
-            "specular_gain": np.array([c.specular_gain for c in cs]),
-        }
-
-    conv = convert_texels(texels, convert, value_ranges(texels), **surface)
-    rough, gain = conv.values["specular_roughness"], conv.values["specular_gain"]
+    rough, gain, conv = roughness_and_gain(texels, scene, openpbr_conversions, **surface)
     lobe = gain[..., None] * np.maximum(texels.ks, 0.0)
     clamped = {
         "base_color (Kd > 1)": int(np.sum(np.any(texels.kd > 1.0, axis=-1))),

@@ -117,6 +117,24 @@ def value_ranges(texels: Texels) -> Callable[[str, np.ndarray], tuple[Any, Any]]
     return bounds
 
 
+def roughness_and_gain(
+    texels: Texels, scene: Any, conversions: Callable[[list], list], **surface: int
+) -> tuple[np.ndarray, np.ndarray, Any]:
+    """``(specular_roughness, specular_gain, the conversion)`` of every texel by ``conversions``
+    (the OpenPBR or the conductor graph's, of a list of plans) through :func:`convert_texels`."""
+    from brdf_fit.export._maps import texel_plans
+
+    def convert(idx: np.ndarray) -> dict[str, np.ndarray]:
+        cs = conversions(texel_plans(texels, idx, scene))
+        return {
+            "specular_roughness": np.array([c.specular_roughness for c in cs]),
+            "specular_gain": np.array([c.specular_gain for c in cs]),
+        }
+
+    conv = convert_texels(texels, convert, value_ranges(texels), **surface)
+    return conv.values["specular_roughness"], conv.values["specular_gain"], conv
+
+
 def _parameters(texels: Texels) -> np.ndarray:
     """Each texel's parameters in one row, (H, W, p): equal rows convert alike."""
     stack = [texels.m[..., None], texels.n[..., None], texels.kd, texels.ks]
