@@ -199,6 +199,11 @@ def run_child(mode: str, capture_folder: Path, out: Path) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def save(path: Path, report: dict) -> None:
+    """The report so far (a long run stopped part way keeps what it measured)."""
+    path.write_text(json.dumps(report, indent=1))
+
+
 def parse_size(text: str) -> tuple[int, int]:
     """``"1024"`` or ``"4096x128"`` as (width, height)."""
     w, _, h = text.lower().partition("x")
@@ -314,6 +319,7 @@ def main() -> None:
                 "bare_texels_per_s": texels / b, "fit_maps_texels_per_s": texels / m, "rate_ratio": b / m,
             }  # fmt: skip
             report["accuracy"] = accuracy(res, truth)
+            save(args.json, report)
             if args.contrast_size:
                 folder = tmp / "random_pairs"
                 truth = make_capture(folder, args.contrast_size, 64, args.channels, noise=0.02, kind="random")
@@ -323,6 +329,7 @@ def main() -> None:
                 }
             if args.dask:
                 report["dask"] = dask_rates(args, capture, tmp)
+                save(args.json, report)
         report["memory"] = memory(args, tmp)
 
     if not args.only_memory:
@@ -369,7 +376,7 @@ def main() -> None:
             f"peak memory added, {size}: fit_maps {v['fit_maps_added_mb']:.0f} MB, "
             f"one tile's fit_batch {v['tile_added_mb']:.0f} MB, ratio {v['ratio']:.2f} (goal <= 2)"
         )
-    args.json.write_text(json.dumps(report, indent=1))
+    save(args.json, report)
     print(f"wrote {args.json}")
 
 
