@@ -5,6 +5,10 @@ run resumed from its tiles, and the refusals."""
 from __future__ import annotations
 
 import json
+import os
+import platform
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -262,3 +266,47 @@ def test_a_worker_killed_in_mid_run_loses_no_tile(cluster, tmp_path):
     assert res.summary["tiles"] == rows and res.summary["counts"] == reference.summary["counts"]
     for name in reference.manifest["maps"]:
         np.testing.assert_array_equal(res.read(name), reference.read(name), err_msg=name)
+
+
+_MALLOC_PROBE = """
+import ctypes, sys
+from brdf_fit.maps._dask import array_malloc
+
+class MallInfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in
+                ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+                 "fordblks", "keepcost")]
+
+libc = ctypes.CDLL(None)
+libc.mallinfo2.restype = MallInfo2
+libc.malloc.restype = ctypes.c_void_p
+libc.free.argtypes = [ctypes.c_void_p]
+changed = array_malloc() if sys.argv[1] == "fix" else False
+before = libc.mallinfo2().hblks
+block = libc.malloc(4 * 2**20)  # a fit's array of 4 MiB
+print(changed, libc.mallinfo2().hblks - before)
+libc.free(block)
+"""
+
+
+@pytest.mark.skipif(
+    sys.platform != "linux" or platform.libc_ver()[0] != "glibc", reason="glibc's malloc only"
+)
+def test_a_dask_workers_malloc_keeps_a_fits_arrays_on_the_heap():
+    """A Dask nanny's MALLOC_TRIM_THRESHOLD_ maps every block above 128 KiB anew (counted by
+    glibc's mallinfo2 as an mmapped block); array_malloc puts a fit's 4 MiB back on the heap."""
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
+    out = {
+        mode: subprocess.run(
+            [sys.executable, "-c", _MALLOC_PROBE, mode], env=env, capture_output=True, text=True, check=True
+        ).stdout.split()
+        for mode in ("as-started", "fix")
+    }
+    assert out["as-started"] == ["False", "1"]  # mapped: the slow path the fix removes
+    assert out["fix"] == ["True", "0"]
+    # not started by a nanny: left as it is
+    plain = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    probe = subprocess.run(
+        [sys.executable, "-c", _MALLOC_PROBE, "fix"], env=plain, capture_output=True, text=True, check=True
+    )
+    assert probe.stdout.split()[0] == "False"

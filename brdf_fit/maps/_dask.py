@@ -8,6 +8,13 @@ the next (jit's cache lives in the process), so each worker compiles once. A tas
 writes the same chunks whoever runs it), so a worker that dies loses no tile: the scheduler runs
 its tasks again elsewhere, and a tile counts as done only once its ``done`` flag is written.
 
+A Dask nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536`` (its default
+``distributed.nanny.pre-spawn-environ``), which makes glibc's malloc give memory back to the
+system eagerly and also switches off its dynamic mmap threshold: every array above 128 KiB is then
+mapped and unmapped anew, page faults included, and a fit runs about half as fast as in a plain
+process (measured: 8,192 texels of 64 samples, 0.85 against 0.40 s). :func:`tile_task` sets the
+thresholds back to the largest values glibc's dynamic adjustment reaches (:func:`array_malloc`).
+
 References
 ----------
 - Dask Development Team. *Dask.distributed* documentation (https://distributed.dask.org):
@@ -21,7 +28,37 @@ from typing import Any
 
 from brdf_fit._optional import require
 
-__all__ = ["run_tiles", "tile_task"]
+__all__ = ["array_malloc", "run_tiles", "tile_task"]
+
+#: glibc's ``mallopt`` parameters (malloc.h), and the largest mmap threshold its dynamic
+#: adjustment reaches on a 64-bit system (``DEFAULT_MMAP_THRESHOLD_MAX``), with the trim threshold
+#: it then sets, twice that.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 32 * 2**20
+TRIM_THRESHOLD = 2 * MMAP_THRESHOLD
+
+
+def array_malloc() -> bool:
+    """Where the process was started with ``MALLOC_TRIM_THRESHOLD_`` set (a Dask nanny's worker;
+    module docstring) and its C library is glibc: set malloc's mmap and trim thresholds to
+    :data:`MMAP_THRESHOLD` and :data:`TRIM_THRESHOLD`, so that the arrays of a fit are reused
+    rather than mapped anew. Returns whether it changed them (idempotent; a no-op elsewhere).
+
+    glibc's ``mallopt`` (``man 3 mallopt``): setting either threshold by environment or call fixes
+    both, where by default they follow the largest block freed so far.
+    """
+    import ctypes
+    import os
+    import platform
+
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        ok = libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD) == 1
+        return libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1 and ok
+    except (OSError, AttributeError):  # no mallopt in this C library: leave malloc as it is
+        return False
 
 
 def tile_task(
@@ -31,6 +68,7 @@ def tile_task(
     client's precision; ``jax_setup`` (:func:`_jax_setup`) is applied first."""
     import jax
 
+    array_malloc()
     jax.config.update("jax_enable_x64", jax_setup["x64"])
     cache = jax_setup.get("cache_dir")
     if cache and not jax.config.jax_compilation_cache_dir:
