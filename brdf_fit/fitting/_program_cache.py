@@ -12,8 +12,10 @@ of brdf-fit's own source files (so that an edited or upgraded checkout never run
 compiled from other code), the devices and the host CPU's features (the code is compiled for
 them); a later process loads it and calls it. Each file carries the SHA-256 of its payload, checked
 before anything is loaded, so a truncated or damaged file is compiled anew rather than handed to
-XLA. Off unless :func:`enable` is called (the CLI does); the library then uses plain jit. Any
-failure to store or read an entry falls back to plain jit, silently.
+XLA. A program with custom calls (LAPACK on CPU) cannot be run from such a file; it is compiled as
+plain jit compiles it, through JAX's compilation cache, which serves it to the next process. Off
+unless :func:`enable` is called (the CLI does); the library then uses plain jit. Any failure to
+store or read an entry falls back to plain jit, silently.
 """
 
 from __future__ import annotations
@@ -144,19 +146,23 @@ def _load_or_compile(key: str, fn: Callable[..., Any], treedef: Any, leaves: lis
         # here: its digest does not match.
         pass
     try:
+        lowered = jax.jit(flat).lower(*leaves)
+        if "custom_call" in lowered.as_text():
+            # a program with custom calls (LAPACK on CPU) needs its handlers set up by lowering,
+            # which a loaded executable skips: running one segfaults, so it is not stored here,
+            # and JAX's compilation cache (when on) serves it to the next process instead
+            return lowered.compile()
         # compiled anew, not taken from JAX's compilation cache: an executable that came from there
         # serialises without its kernels on XLA's CPU backend (jax 0.10: "Function ... not found"
         # when the loaded copy runs)
         before = jax.config.jax_enable_compilation_cache
         jax.config.update("jax_enable_compilation_cache", False)
         try:
-            compiled = jax.jit(flat).lower(*leaves).compile()
+            compiled = lowered.compile()
         finally:
             jax.config.update("jax_enable_compilation_cache", before)
         if "custom_call_target" in compiled.as_text():
-            # a program with custom calls (LAPACK on CPU) needs its handlers set up by lowering,
-            # which a loaded executable skips: running one segfaults, so it is not stored
-            return compiled
+            return compiled  # a custom call that lowering did not show: not stored either
         # compressed: an executable is 2-3 MB, a fifth of that zipped, unzipped in 10 ms
         payload = zlib.compress(pickle.dumps(serialize(compiled), protocol=pickle.HIGHEST_PROTOCOL), 6)
         atomic_write_bytes(path, MAGIC + hashlib.sha256(payload).digest() + payload, force=True)
