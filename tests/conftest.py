@@ -6,7 +6,8 @@
   shared by pytest-xdist's workers and by the CLI, notebook and README subprocesses the tests
   start: most of the suite's time is compiling the fit programs, and without it every process
   compiles the same ones again. ``BRDF_FIT_CACHE_DIR`` points the CLI there too, so that no test
-  writes to the user's own cache.
+  writes to the user's own cache. The traced-program cache that the CLI run in-process turns on
+  is off again after each test, so that the other tests share their programs through that cache.
 - ``measured`` finds the measured data (``$BRDF_FIT_DATA``, else ``../shared/data/measured``
   beside the checkout). Where it is absent the tests that need it skip with
   a reason saying how to get it; ``BRDF_FIT_REQUIRE_DATA=1`` (set by ``.ci/run``) turns that skip
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -120,16 +122,23 @@ class _XdistCache:
         node.workerinput[_CACHE_KEY] = self.folder
 
 
+@pytest.fixture(autouse=True)
+def _program_cache_left_off():
+    """The CLI run in-process turns the traced-program cache on for the rest of the process: off
+    again after each test, so that the next tests run plain jit, whose programs JAX's compilation
+    cache shares between the workers, as a library user's do (the program cache compiles its
+    programs apart from that cache, so that they do not share them)."""
+    yield
+    program_cache = sys.modules.get("brdf_fit.fitting._program_cache")  # not imported: nothing on
+    if program_cache is not None:
+        program_cache.enable(None)
+
+
 @pytest.fixture
 def program_cache_off(monkeypatch):
-    """The CLI run in-process turns the traced-program cache on for the rest of the process:
-    off for the test, and off again after it, so that later tests of the worker run the plain
-    compiled programs."""
-    from brdf_fit.fitting import _program_cache as program_cache
-
+    """The traced-program cache off during the test too: the CLI run in-process does not turn it
+    on (``BRDF_FIT_CACHE_DIR=off``)."""
     monkeypatch.setenv("BRDF_FIT_CACHE_DIR", "off")
-    yield
-    program_cache.enable(None)
 
 
 @pytest.fixture(scope="session")
