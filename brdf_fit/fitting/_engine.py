@@ -48,6 +48,7 @@ from brdf_fit.physics import BECKMANN_REACH, beckmann_exponent
 
 __all__ = [
     "ENGINE_SOLVERS",
+    "LM_LOOP_STEPS",
     "MAX_ACTIVE_SET_ROUNDS",
     "SUBSAMPLE_SIZE",
     "Answer",
@@ -64,6 +65,7 @@ __all__ = [
     "diagnose",
     "fit_table",
     "lobe_release_gain",
+    "loop_steps",
     "problems",
     "run_batch",
     "starts",
@@ -79,6 +81,17 @@ MAX_ACTIVE_SET_ROUNDS = 3
 SUBSAMPLE_SIZE = 8192
 #: The solvers that run inside the engine (inside jit); scipy's run on the host.
 ENGINE_SOLVERS = ("lm", "optx-lm", "gauss-newton", "dogleg", "bfgs", "jaxopt-lm")
+#: The default solver's static step bound, at least (:func:`loop_steps`; FitOptions' default
+#: ``max_steps``).
+LM_LOOP_STEPS = 512
+
+
+def loop_steps(solver: str, max_steps: int) -> int:
+    """``EngineConfig.max_steps`` of a fit with ``max_steps``: the default solver's solves stop at
+    their ``step_cap`` (data, at most ``max_steps``) before a larger static bound, so that its fits
+    with any ``max_steps`` up to :data:`LM_LOOP_STEPS` share one program; for the other solvers
+    the bound is their limit, ``max_steps`` itself."""
+    return max(int(max_steps), LM_LOOP_STEPS) if solver == "lm" else int(max_steps)
 
 
 class EngineConfig(eqx.Module):

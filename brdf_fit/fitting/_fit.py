@@ -176,11 +176,13 @@ def fit(
         rtol=rtol,
         atol=atol,
         k_starts=k_starts if auto else 1,
-        max_steps=int(max_steps),
+        max_steps=engine.loop_steps(solver, int(max_steps)),
         grid=auto,
         subsample=subsample,
         lapack=subsample,  # a small table: a program without LAPACK starts faster (EngineConfig.lapack)
-        jacobian=rings,
+        # for every covariance and model: one program serves them all (the answer's covariance
+        # needs the Jacobian anyway; only the rings' use it after)
+        jacobian=True,
     )
     # NumPy arrays handed over with device_put: jnp.asarray of a NumPy array compiles a small
     # program per shape and dtype (10-20 ms each in a fresh process, a good part of the CLI's run)
