@@ -186,7 +186,7 @@ def fit_batch(
                 jnp.zeros((chunk, 1, p), dtype),  # the starts come from the grid
                 jnp.asarray(rows_k),
             ]
-            after = [robust, jnp.asarray(cap, jnp.int32)]
+            after = [robust, jnp.asarray(cap, jnp.int32), jnp.asarray(n, jnp.int32)]
             out = _per_device(run, devices, shared, shared_after, per_table, after)
             parts.append(jax.tree_util.tree_map(lambda v: v[: chunk - pad], out))  # noqa: B023
             on_chunk(chunk - pad)

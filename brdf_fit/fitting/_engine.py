@@ -14,8 +14,9 @@
 4. the residuals, Jacobian, metrics and covariance at the answer
    (:func:`diagnose`, :func:`brdf_fit.fitting.gauss_newton_stats`).
 
-:func:`brdf_fit.fit` calls this program with a batch of one (one program per table shape, which
-the CLI's program cache serves to the next process). :func:`brdf_fit.fit_batch` runs the
+:func:`brdf_fit.fit` calls this program with a batch of one (one program per bucket of table
+sizes, :mod:`brdf_fit.fitting._buckets`, which the CLI's program cache serves to the next
+process). :func:`brdf_fit.fit_batch` runs the
 default solver's steps in lockstep over the batch instead (:mod:`brdf_fit.fitting._lockstep`,
 with :func:`best_start`, :func:`active_set_update` and :func:`answer` from here), and ``vmap``-s
 this pipeline over the tables for the other solvers and for tables large enough for the
@@ -67,6 +68,7 @@ __all__ = [
     "lobe_release_gain",
     "loop_steps",
     "problems",
+    "residual_count",
     "run_batch",
     "starts",
     "subsample_rows",
@@ -226,7 +228,7 @@ def diagnose(
     in_lobe = (x >= 0.05) & (x <= BECKMANN_REACH) & valid & jnp.any(spec_part > 0.1 * diff_part, axis=1)
     cos_d = jnp.clip(jnp.where(valid, geom.o_dot_h, 1.0), 0.0, 1.0)
     metrics = Metrics(
-        rms_loss=jnp.sqrt(jnp.mean(r * r)),
+        rms_loss=jnp.sqrt(jnp.sum(r * r) / residual_count(spec, data)),
         relative_rms=jnp.linalg.norm(diff) / jnp.maximum(jnp.linalg.norm(y_valid), jnp.finfo(a.dtype).tiny),
         log_rms=jnp.sqrt(jnp.sum(log_r * log_r) / n_valid),
         rms=jnp.sqrt(jnp.sum(diff * diff) / n_valid),
@@ -239,8 +241,13 @@ def diagnose(
     return Diagnosis(r=r, jac=jac, f=f, metrics=metrics)
 
 
+def residual_count(spec: ModelSpec, data: ProblemData) -> Any:
+    """M, the table's residuals: ``N C`` with N its samples (``data.n_samples``, else the rows)."""
+    return (data.y.shape[0] if data.n_samples is None else data.n_samples) * spec.n_channels
+
+
 def active_set_update(
-    theta: Any, jac: Any, r: Any, free: Any, held_user: Any, xp: Any = np
+    theta: Any, jac: Any, r: Any, free: Any, held_user: Any, xp: Any = np, m: Any = None
 ) -> tuple[Any, Any, Any]:
     """One active-set pass for ``kd, ks >= 0`` (and a conductor's ``k >= 0``, the last entry) at a
     solution (numpy, or jax.numpy inside jit).
@@ -255,13 +262,14 @@ def active_set_update(
       negligible, i.e. when the KKT conditions of the bound fail; it restarts at the
       one-dimensional Newton step ``-g / h``.
 
-    Returns ``(theta, free, changed)``.
+    ``m``: the table's residuals (:func:`residual_count`; default: those of ``r``), whose number
+    scales the floor of both tests. Returns ``(theta, free, changed)``.
     """
     p = theta.shape[-1]
     g = jac.T @ r
     h = xp.sum(jac * jac, axis=0)
     cost = 0.5 * xp.sum(r * r)
-    floor = 1e-30 * r.shape[0]
+    floor = 1e-30 * (r.shape[0] if m is None else m)
     kdks = (xp.arange(p) >= 2) & ~held_user
     removal = -theta * g + 0.5 * theta * theta * h
     bind = free & kdks & (removal <= 1e-6 * cost + floor)
@@ -433,10 +441,18 @@ def best_start(code: jax.Array, cost: jax.Array, real: jax.Array) -> jax.Array:
     return jnp.argmax(near)  # the first that ties (0 when none is real)
 
 
-def problems(cfg: EngineConfig, wi, wo, y, w, free_user, fixed_vals, rows) -> tuple[ProblemData, ProblemData]:
-    """The problem data of all rows, and of the rows the starts are found on."""
+def problems(
+    cfg: EngineConfig, wi, wo, y, w, free_user, fixed_vals, rows, n_samples=None
+) -> tuple[ProblemData, ProblemData]:
+    """The problem data of all rows (the first ``n_samples`` the table's, when given:
+    :mod:`brdf_fit.fitting._buckets`), and of the rows the starts are found on."""
     base = ProblemData(
-        geom=geometry_terms(wi, wo), y=y, sqrt_w=jnp.sqrt(w), free=free_user, theta_fixed=fixed_vals
+        geom=geometry_terms(wi, wo),
+        y=y,
+        sqrt_w=jnp.sqrt(w),
+        free=free_user,
+        theta_fixed=fixed_vals,
+        n_samples=n_samples,
     )
     if not cfg.subsample:
         return base, base
@@ -476,7 +492,8 @@ def active_set_step(cfg: EngineConfig, base: ProblemData, theta: jax.Array, free
     """``(theta, free, changed)`` after one hold / release pass at ``theta`` (no change if not finite)."""
     finite = jnp.all(jnp.isfinite(theta))
     r, jac = residuals_and_jacobian_theta(cfg.spec, _safe(theta), base)
-    theta1, free1, changed = active_set_update(theta, jac, r, free, ~base.free, xp=jnp)
+    m = residual_count(cfg.spec, base)
+    theta1, free1, changed = active_set_update(theta, jac, r, free, ~base.free, xp=jnp, m=m)
     return theta1, free1, changed & finite
 
 
@@ -538,7 +555,8 @@ def _rounds(
         best = best_start(code, cost, real_k)
         theta, free = th[best], free_k[best]
         rj = residuals_and_jacobian_theta(spec, _safe(theta), base)
-        theta1, free1, changed = active_set_update(theta, rj[1], rj[0], free, ~base.free, xp=jnp)
+        m = residual_count(spec, base)
+        theta1, free1, changed = active_set_update(theta, rj[1], rj[0], free, ~base.free, xp=jnp, m=m)
         finite = jnp.all(jnp.isfinite(theta))
         steps = jnp.sum(jnp.where(real_k, steps, 0))
         code = code.astype(jnp.int32)
@@ -604,6 +622,7 @@ def fit_table(
     rows: jax.Array,
     robust: jax.Array,
     step_cap: jax.Array,
+    n_samples: jax.Array | None = None,
 ) -> TableFit:
     """The fit of one table (pure; ``vmap`` over ``y, w, theta_init, rows`` for a batch).
 
@@ -628,6 +647,10 @@ def fit_table(
         serves both.
     step_cap : () int
         Steps per solve of the default solver (at most ``cfg.max_steps``; data, as ``robust``).
+    n_samples : () int, optional
+        The table's samples, the first rows of ``wi, wo, y, w``, when rows of weight 0 below the
+        horizon pad it to a bucket's size (:mod:`brdf_fit.fitting._buckets`; data, so that one
+        program serves every table of the bucket). Default: every row.
 
     Returns
     -------
@@ -635,7 +658,7 @@ def fit_table(
         The :class:`Answer`, ``steps`` and ``rounds``, the :class:`StartLog`, and ``capped``.
     """
     solve = _solver_one(cfg, step_cap)
-    base, base_starts = problems(cfg, wi, wo, y, w, free_user, fixed_vals, rows)
+    base, base_starts = problems(cfg, wi, wo, y, w, free_user, fixed_vals, rows, n_samples)
     theta0, free0, real = starts(cfg, base_starts, m_grid, n_grid, theta_init)
     if cfg.subsample:
         # the multistart on the subsample; its best start, solved on every row, enters the rounds
@@ -667,12 +690,27 @@ def fit_table(
 
 def _batched(cfg: EngineConfig) -> Callable[..., TableFit]:
     """:func:`fit_table` over a batch: ``y, w (B, N, C), theta_init (B, K, P), rows (B, S)``; the
-    directions, masks, grid, ``robust`` and ``step_cap`` are shared."""
+    directions, masks, grid, ``robust``, ``step_cap`` and ``n_samples`` are shared."""
 
-    def run(wi, wo, y, w, free_user, fixed_vals, m_grid, n_grid, theta_init, rows, robust, step_cap):
+    def run(
+        wi, wo, y, w, free_user, fixed_vals, m_grid, n_grid, theta_init, rows, robust, step_cap, n_samples
+    ):
         def one(y1, w1, t1, r1):
             return fit_table(
-                cfg, wi, wo, y1, w1, free_user, fixed_vals, m_grid, n_grid, t1, r1, robust, step_cap
+                cfg,
+                wi,
+                wo,
+                y1,
+                w1,
+                free_user,
+                fixed_vals,
+                m_grid,
+                n_grid,
+                t1,
+                r1,
+                robust,
+                step_cap,
+                n_samples,
             )
 
         if y.shape[0] == 1:

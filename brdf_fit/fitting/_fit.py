@@ -3,10 +3,11 @@
 A fit is :mod:`brdf_fit.fitting`'s pipeline for a batch of one table -- the loss residuals of
 :mod:`brdf_fit.fitting` on the unconstrained parameters of :mod:`brdf_fit.fitting`, starts from
 the init grid of :mod:`brdf_fit.fitting`, the multistart solve, the active set for ``kd, ks >= 0``
-and the covariance -- compiled once per configuration and shape, the program
-:func:`brdf_fit.fit_batch` runs for many. On a table of more than twice
-:data:`brdf_fit.fitting._engine.SUBSAMPLE_SIZE` samples the init grid and the multistart work on a subsample
-(:func:`~brdf_fit.fitting._engine.subsample_rows`) and the best start is then solved on all samples.
+and the covariance -- compiled once per configuration and bucket of table sizes
+(:mod:`brdf_fit.fitting._buckets`), the program :func:`brdf_fit.fit_batch` runs for many. On a
+table of more than twice :data:`brdf_fit.fitting._engine.SUBSAMPLE_SIZE` samples the init grid
+and the multistart work on a subsample (:func:`~brdf_fit.fitting._engine.subsample_rows`) and the
+best start is then solved on all samples.
 This module checks the input and presents the answer: a status that says whether it can be used,
 and named warnings (:mod:`brdf_fit.fitting`).
 
@@ -29,6 +30,7 @@ from brdf_fit._errors import BRDFFitError
 from brdf_fit._progress import progress_bar
 from brdf_fit.fitting import _engine as engine
 from brdf_fit.fitting._bound_intervals import BoundProblem, bound_intervals
+from brdf_fit.fitting._buckets import bucket_size, bucketed, pad_samples
 from brdf_fit.fitting._covariance import ILL_CONDITIONED, GaussNewtonStats
 from brdf_fit.fitting._inputs import (
     check_starts_and_values,
@@ -184,14 +186,18 @@ def fit(
         # needs the Jacobian anyway; only the rings' use it after)
         jacobian=True,
     )
+    # the program of the table's bucket (one for every table of about its size), the table
+    # followed by rows that weigh nothing (brdf_fit.fitting._buckets)
+    size = bucket_size(n) if bucketed(solver, loss) else n
+    wi_b, wo_b, y_b, w_b = pad_samples(size, wi, wo, y, w)
     # NumPy arrays handed over with device_put: jnp.asarray of a NumPy array compiles a small
     # program per shape and dtype (10-20 ms each in a fresh process, a good part of the CLI's run)
     arrays = jax.device_put(
         (
-            np.asarray(wi, dtype),
-            np.asarray(wo, dtype),
-            np.asarray(y[None], dtype),
-            np.asarray(w[None], dtype),
+            np.asarray(wi_b, dtype),
+            np.asarray(wo_b, dtype),
+            np.asarray(y_b[None], dtype),
+            np.asarray(w_b[None], dtype),
             np.asarray(free_user, bool),
             np.asarray(fixed_vals, dtype),
             np.asarray(mg, dtype),
@@ -200,19 +206,21 @@ def fit(
             np.asarray(rows[None]),
             np.asarray(opts.engine_covariance == "robust"),
             np.asarray(cap, np.int32),
+            np.asarray(n, np.int32),
         )
     )
 
     def solve(weights: np.ndarray) -> engine.TableFit:
-        # One compiled program per table shape, which the CLI's program cache serves to the next
+        # One compiled program per bucket, which the CLI's program cache serves to the next
         # process. (fit_batch's lockstep programs, run as a batch of one, would give a table the
         # answer it gets in a batch bit for bit, but they are seven programs and a dozen calls:
         # measured, the CLI's warm run took twice as long.)
         again = list(arrays)
-        again[3] = jax.device_put(np.asarray(weights[None], dtype))
+        again[3] = jax.device_put(np.asarray(pad_samples(size, wi, wo, y, weights)[3][None], dtype))
         return engine.run_batch(cfg, *again) if solver in engine.ENGINE_SOLVERS else _host_solves(cfg, *again)
 
     out = jax.tree_util.tree_map(lambda v: np.asarray(v)[0], jax.block_until_ready(solve(w)))
+    out = out._replace(answer=_table_rows(out.answer, n))
     bar.update(1)
     real = out.starts.real
     if not real.any():
@@ -528,14 +536,35 @@ def _with_ring_covariance(
     )
 
 
+def _table_rows(a: engine.Answer, n: int) -> engine.Answer:
+    """The answer's residuals, values and Jacobian of the table's ``n`` samples, without the rows
+    that padded it to its bucket (:mod:`brdf_fit.fitting._buckets`)."""
+    c = a.residuals.shape[-1]
+    jac = None if a.jacobian is None else a.jacobian[: n * c]
+    return a._replace(residuals=a.residuals[:n], model_values=a.model_values[:n], jacobian=jac)
+
+
 def _host_solves(
-    cfg: engine.EngineConfig, wi, wo, y, w, free_user, fixed_vals, mg, ng, theta_init, rows, robust, step_cap
+    cfg: engine.EngineConfig,
+    wi,
+    wo,
+    y,
+    w,
+    free_user,
+    fixed_vals,
+    mg,
+    ng,
+    theta_init,
+    rows,
+    robust,
+    step_cap,
+    n_samples,
 ):
     """The engine's pipeline with SciPy's solvers, which run on the host: the same starts, the same
     best-start choice, active set and answer (jitted), with the solves in between on the host
     (``step_cap`` is the default solver's: unused)."""
     y, w, theta_init, rows = y[0], w[0], theta_init[0], rows[0]
-    base, base_starts = _problems_jit(cfg, wi, wo, y, w, free_user, fixed_vals, rows)
+    base, base_starts = _problems_jit(cfg, wi, wo, y, w, free_user, fixed_vals, rows, n_samples)
     theta0, free0, real = (np.asarray(x) for x in _starts_jit(cfg, base_starts, mg, ng, theta_init))
 
     def run(data, theta_starts, free_starts):

@@ -174,6 +174,9 @@ class ProblemData(eqx.Module):
     free: jax.Array
     #: (P,) values used where ``free`` is False
     theta_fixed: jax.Array
+    #: () int: the table's samples, the first rows of ``y``, when rows that pad it to a bucket's
+    #: size follow (:mod:`brdf_fit.fitting._buckets`); None: every row is one
+    n_samples: jax.Array | None = None
 
 
 def theta_of(u: jax.Array, data: ProblemData, lower: float = N_LOWER) -> jax.Array:
