@@ -59,12 +59,16 @@ def test_batched_normal_equations_equal_the_dense_ones(fresnel, channels, loss, 
     free = rng.random((rows, p)) > 0.2
     fixed = np.abs(rng.normal(0.5, 0.1, (rows, p))) + (np.arange(p) == 1)
     args = (jnp.asarray(y), jnp.asarray(w), jnp.asarray(free), jnp.asarray(fixed))
-    cost, a, g = _lockstep.batched_normal_equations(spec, jnp.asarray(u), geom, *args)
+    # jitted, as the solver runs them (one compilation each instead of one per operation)
+    cost, a, g = jax.jit(_lockstep.batched_normal_equations, static_argnums=0)(
+        spec, jnp.asarray(u), geom, *args
+    )
+    dense = jax.jit(normal_equations, static_argnums=0)
     for r in range(rows):
         data = ProblemData(
             geom=geom, y=args[0][r], sqrt_w=args[1][r], free=args[2][r], theta_fixed=args[3][r]
         )
-        c0, a0, g0 = normal_equations(spec, jnp.asarray(u[r]), data)
+        c0, a0, g0 = dense(spec, jnp.asarray(u[r]), data)
         np.testing.assert_allclose(cost[r], c0, rtol=1e-12)
         np.testing.assert_allclose(a[r], a0, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(a0))))
         np.testing.assert_allclose(g[r], g0, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(g0))))
@@ -96,10 +100,12 @@ def test_grid_scan_shared_equals_the_grid_scan_of_each_table(texels, loss):
     w_lin = (
         jnp.ones_like(y) if loss == "l2" else geom.cos_i[None, :, None] / (1 + y * geom.cos_i[None, :, None])
     )
-    cost, theta = grid_scan_shared(spec, geom, y, w_lin, free, fixed, mg, ng)
+    # jitted, as the fits run them (one compilation each instead of one per operation)
+    cost, theta = jax.jit(grid_scan_shared, static_argnums=0)(spec, geom, y, w_lin, free, fixed, mg, ng)
+    per_table = jax.jit(grid_scan, static_argnums=0)
     for b in range(4):
         data = ProblemData(geom=geom, y=y[b], sqrt_w=jnp.ones_like(y[b]), free=free, theta_fixed=fixed)
-        c0, t0 = grid_scan(spec, data, w_lin[b], mg, ng)
+        c0, t0 = per_table(spec, data, w_lin[b], mg, ng)
         np.testing.assert_allclose(cost[b], c0, rtol=1e-10)
         np.testing.assert_allclose(theta[b], t0, rtol=1e-9, atol=1e-14)
         assert np.all(theta[b][..., 1] == 1.7)  # the held n in every column
