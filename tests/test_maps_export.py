@@ -299,6 +299,11 @@ def test_materialx_of_constant_maps_validates_and_equals_the_single_material_exp
     assert np.max(np.abs(r - c.specular_roughness)) <= 0.5 * STEP + 1e-9
     check = json.loads((out / "conversion.json").read_text())["check"]
     assert check["rms_log"]["max"] == pytest.approx(c.rms_log, rel=0.05)
+    # the document's notes carry the check that conversion.json holds
+    assert (
+        f"conversion error over {check['texels_checked']} texels: "
+        f"rms_log median {check['rms_log']['median']:.4g}, max {check['rms_log']['max']:.4g}"
+    ) in shader.getDocString()
 
 
 def test_usd_of_constant_maps_binds_textures_and_equals_the_single_material_export(tmp_path, openpbr_single):
@@ -652,6 +657,11 @@ def test_materialx_of_conductor_maps_validates_and_holds_each_texels_conductor_g
     tint = read_png(out / "tint.png")
     rough = read_png(out / "specular_roughness.png")[..., 0] / 255.0
     report = json.loads((out / "conversion.json").read_text())
+    check = report["check"]
+    assert (
+        f"conversion error over {check['texels_checked']} texels: "
+        f"rms_log median {check['rms_log']['median']:.4g}, max {check['rms_log']['max']:.4g}"
+    ) in surface.getDocString()
     for col, model in ((0, models[0]), (2, models[1])):
         c = material_of(model)  # the single-material MaterialX conversion: the conductor graph's
         assert np.max(np.abs(ior[:, col] - c.ior)) <= 1e-4 * c.ior

@@ -60,7 +60,7 @@ from brdf_fit._errors import BRDFFitError
 from brdf_fit.export._scene import Scene
 from brdf_fit.io import srgb8
 
-__all__ = ["MAP_TARGETS", "Texels", "is_maps_manifest", "read_texels", "summary_text"]
+__all__ = ["MAP_TARGETS", "Texels", "check_line", "is_maps_manifest", "read_texels", "summary_text"]
 
 #: The export targets that take maps.
 MAP_TARGETS = ("gltf", "materialx", "usd")
@@ -261,6 +261,15 @@ def check_conversion(
         "tolerance": scene.conversion_tolerance,
         "fraction_over_tolerance": over / len(pick),
     }
+
+
+def check_line(check: dict[str, Any]) -> str:
+    """The conversion check (:func:`check_conversion`) in one phrase, for a document's notes."""
+    rms = check["rms_log"]
+    return (
+        f"conversion error over {check['texels_checked']} texels: rms_log median {rms['median']:.4g}, "
+        f"max {rms['max']:.4g}"
+    )
 
 
 def _finite(x: float) -> float | None:

@@ -40,6 +40,7 @@ import numpy as np
 from brdf_fit.export._maps import (
     Texels,
     TextureSet,
+    check_line,
     from_linear_codes,
     from_scaled_codes16,
     from_srgb_codes,
@@ -204,12 +205,9 @@ def materialx_document(texels: Texels, ts: TextureSet, report: dict[str, Any], n
     both = {"in1": ("BSDF", L(f"{name}_specular")), "in2": ("BSDF", L(f"{name}_diffuse"))}
     node("add", f"{name}_bsdf", "BSDF", "ND_add_bsdf", **both)
     shader = node("surface", f"SR_{name}", "surfaceshader", "ND_surface", bsdf=("BSDF", L(f"{name}_bsdf")))
-    check = report["check"]
     shader.setDocString(
         f"brdf-fit: fitted Cook-Torrance conductor maps ({report['maps']}); the single-material conductor "
-        "conversion per texel (conversion.json); conversion error over "
-        f"{check['texels_checked']} texels: rms_log median {check['rms_log']['median']:.4g}, max "
-        f"{check['rms_log']['max']:.4g}; " + "; ".join(ts.notes)
+        f"conversion per texel (conversion.json); {check_line(report['check'])}; " + "; ".join(ts.notes)
     )
     doc.addMaterialNode(name, shader)
     return mx.writeToXmlString(doc)

@@ -28,6 +28,7 @@ import numpy as np
 from brdf_fit.export._maps import (
     Texels,
     TextureSet,
+    check_line,
     from_linear_codes,
     from_srgb_codes,
     linear_codes,
@@ -119,12 +120,10 @@ def documents(texels: Texels, ts: TextureSet, report: dict[str, Any]) -> dict[st
     # colours are written (the maps' values are taken as linear Rec.709)
     doc.setColorSpace("lin_rec709")
     shader = doc.addNode("open_pbr_surface", f"SR_{NAME}", "surfaceshader")
-    check = report["check"]
     shader.setDocString(
         f"brdf-fit: fitted Cook-Torrance maps ({report['maps']}); specular_roughness and the gain on Ks "
-        "of the single-material conversion per texel (conversion.json); conversion error over "
-        f"{check['texels_checked']} texels: rms_log median {check['rms_log']['median']:.4g}, max "
-        f"{check['rms_log']['max']:.4g} (conversion.json); " + "; ".join(ts.notes)
+        f"of the single-material conversion per texel (conversion.json); {check_line(report['check'])} "
+        "(conversion.json); " + "; ".join(ts.notes)
     )
     for key, kind in (
         ("base_color", "color3"),
