@@ -110,6 +110,24 @@ def test_nearest_neighbours_are_a_kd_trees(n):
     np.testing.assert_array_equal(got, want)
 
 
+def test_kept_neighbours_belong_to_their_points_and_cannot_be_changed():
+    """The kept answer of a call is reused only for the same points and k: other points of the
+    same shape, or one coordinate moved, are searched again (compared with a kd-tree's)."""
+    from scipy.spatial import cKDTree
+
+    x = np.random.default_rng(7).standard_normal((200, 6))
+    first = clusters.nearest_neighbours(x, 3)
+    assert clusters.nearest_neighbours(x.copy(), 3) is first
+    with pytest.raises(ValueError):
+        first[0, 0] = 1
+    moved = x.copy()
+    moved[5, 2] += 10.0  # sample 5 leaves its neighbours
+    for pts, k in ((moved, 3), (x[::-1].copy(), 3), (x, 2)):
+        np.testing.assert_array_equal(
+            clusters.nearest_neighbours(pts, k), cKDTree(pts).query(pts, k=k + 1)[1][:, 1:]
+        )
+
+
 def _linear_problem(seed: int = 0, g: int = 8, per: int = 40, k: int = 3):
     rng = np.random.default_rng(seed)
     x = rng.standard_normal((g * per, k))

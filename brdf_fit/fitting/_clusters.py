@@ -60,6 +60,7 @@ References
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,14 +161,36 @@ def _points(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
 BRUTE_FORCE_POINTS = 4096
 
 
+#: Neighbour lists kept, by the content of their points: one fit asks for those of its geometry
+#: several times (the structure test's pairs and nearest two, the noise scale's), and a session
+#: of fits of one instrument's tables for the same ones again; each costs a brute-force search.
+_NEIGHBOURS_KEPT = 8
+_neighbours: dict[tuple, np.ndarray] = {}
+
+
 def nearest_neighbours(points: np.ndarray, k: int) -> np.ndarray:
     """The ``k`` nearest other points (N, k) of each of ``points`` (N, D), nearest first (Euclidean
-    distance). NumPy for up to :data:`BRUTE_FORCE_POINTS` points, ``scipy.spatial.cKDTree`` above."""
-    x = np.asarray(points, float)
+    distance). NumPy for up to :data:`BRUTE_FORCE_POINTS` points, ``scipy.spatial.cKDTree`` above.
+    The answer is read-only: it is kept for the next call with the same points and ``k``."""
+    x = np.ascontiguousarray(points, float)
     n = x.shape[0]
     k = min(int(k), n - 1)
     if k < 1:
         return np.zeros((n, 0), int)
+    key = (x.shape, k, hashlib.blake2b(x.tobytes(), digest_size=16).digest())
+    found = _neighbours.get(key)
+    if found is None:
+        found = _search_neighbours(x, k)
+        found.flags.writeable = False
+        if len(_neighbours) >= _NEIGHBOURS_KEPT:
+            _neighbours.pop(next(iter(_neighbours)))  # the oldest
+        _neighbours[key] = found
+    return found
+
+
+def _search_neighbours(x: np.ndarray, k: int) -> np.ndarray:
+    """:func:`nearest_neighbours` of ``x`` (N, D), ``1 <= k < N``, searched."""
+    n = x.shape[0]
     if n > BRUTE_FORCE_POINTS:
         from scipy.spatial import cKDTree
 
