@@ -69,3 +69,32 @@ def test_summary_of_gaussian_samples():
     np.testing.assert_allclose(out.sd, np.sqrt(np.diag(cov)), rtol=0.01)
     np.testing.assert_allclose(out.quantiles[:, 0], 0.5 + np.array([-1.6448536, 0.0, 1.6448536]), atol=0.02)
     assert out.corr("a", "b") == pytest.approx(0.6 / math.sqrt(2.0), abs=0.01)
+
+
+@pytest.mark.parametrize("steps", [2, 3, 17, 64, 1000, 1537])
+def test_integrated_time_is_emceees_estimator(steps):
+    """The vectorised tau against ``emcee.autocorr.integrated_time`` itself (c = 5, no tolerance):
+    AR(1) parameters of three correlations, chains of any length (powers of two or not), down to
+    those too short to have an autocorrelation time."""
+    from emcee.autocorr import integrated_time as emcee_time
+
+    from brdf_fit.uncertainty._convergence import integrated_time
+
+    rng = np.random.default_rng(steps)
+    chain = np.concatenate([ar1(phi, steps, 12, 1, rng=rng) for phi in (0.0, 0.7, 0.97)], axis=2)
+    chain *= np.array([1.0, 1e-3, 40.0])  # scale-free: the units of the parameters do not matter
+    with np.errstate(invalid="ignore", divide="ignore"):
+        want = emcee_time(chain, c=5, tol=0, quiet=True)
+    # a chain too short for any autocorrelation gives emcee's tau <= 0, which is no time: NaN
+    want = np.where(np.isfinite(want) & (want > 0), want, np.nan)
+    np.testing.assert_allclose(integrated_time(chain), want, rtol=1e-10)
+
+
+def test_integrated_time_of_a_parameter_that_never_moves_is_nan():
+    from brdf_fit.uncertainty._convergence import integrated_time
+
+    chain = ar1(0.5, 300, 8, 3)
+    chain[:, :, 1] = 2.5  # a constant
+    chain[:, 3, 2] = chain[0, 3, 2]  # one walker of parameter 2 stuck from the start
+    tau = integrated_time(chain)
+    assert np.isfinite(tau[0]) and np.isnan(tau[1]) and np.isnan(tau[2])
