@@ -214,26 +214,22 @@ def test_noise_model_errors_and_names():
     assert not LogNormal().resolved(False, n_channels=1).per_channel
 
 
-def test_log_prob_compiler_options_fall_back_when_unknown():
-    # The log-probability is compiled without YNNPACK fusion (a per-function compiler option); a
-    # jaxlib that does not know an option must still run, with plain jax.jit, and the same values.
+def test_log_prob_compiler_options_are_taken_and_change_no_number():
+    # The log-probability is compiled without YNNPACK fusion (a per-function compiler option; the
+    # fallback for an option a jaxlib does not know: tests/test_compiler.py)
     import jax.numpy as jnp
 
-    from brdf_fit.uncertainty._likelihood import LOG_PROB_COMPILER_OPTIONS, _JitWithFallback
+    from brdf_fit._compiler import JitWithFallback
+    from brdf_fit.uncertainty._likelihood import LOG_PROB_COMPILER_OPTIONS
 
     def f(x):
         return jnp.sum(jnp.log1p(x * x), axis=-1)
 
     x = jnp.linspace(0.0, 3.0, 4000).reshape(4, 1000)
     want = np.log1p(np.asarray(x) ** 2).sum(axis=-1)
-    unknown = _JitWithFallback(f, {"xla_cpu_no_such_option_for_brdf_fit": 1})
-    np.testing.assert_allclose(np.asarray(unknown(x)), want, rtol=1e-12)
-    assert unknown._fn is unknown._plain
-    known = _JitWithFallback(f, LOG_PROB_COMPILER_OPTIONS)
+    known = JitWithFallback(f, LOG_PROB_COMPILER_OPTIONS)
     np.testing.assert_allclose(np.asarray(known(x)), want, rtol=1e-12)
-    # inside another transformation (compiler options are refused there): the plain jit
-    g = jax.grad(lambda a: jnp.sum(known(a)))(x)
-    np.testing.assert_allclose(np.asarray(g), 2 * np.asarray(x) / (1 + np.asarray(x) ** 2), rtol=1e-12)
+    assert known._fn is not known._plain
 
 
 @pytest.mark.parametrize("s", [0.02, 0.05])

@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from brdf_fit._compiler import jit
 from brdf_fit.fitting._covariance import GaussNewtonStats, gauss_newton_stats
 from brdf_fit.fitting._jacobian import ResidualFn, residuals_and_jacobian_theta
 from brdf_fit.fitting._losses import linear_weights, log_residuals
@@ -726,8 +727,9 @@ def _batched(cfg: EngineConfig) -> Callable[..., TableFit]:
 @functools.lru_cache(maxsize=32)
 def compiled(cfg: EngineConfig) -> Callable[..., TableFit]:
     """The jitted batch program of ``cfg`` (cached per configuration; jit caches per shape and
-    device: :func:`brdf_fit.fit_batch` runs it on each device's share of the tables)."""
-    return jax.jit(_batched(cfg))
+    device: :func:`brdf_fit.fit_batch` runs it on each device's share of the tables), compiled
+    with the fit programs' options (:data:`brdf_fit._compiler.PROGRAM_OPTIONS`)."""
+    return jit(_batched(cfg))
 
 
 def run_batch(cfg: EngineConfig, *arrays: jax.Array) -> TableFit:

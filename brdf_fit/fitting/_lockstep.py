@@ -50,6 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from brdf_fit._compiler import jit
 from brdf_fit.fitting import _engine as engine
 from brdf_fit.fitting._jacobian import compact_jacobian_theta, residuals_and_jacobian_theta
 from brdf_fit.fitting._lm import _State, fused_lm
@@ -207,7 +208,7 @@ def _programs(spec: ModelSpec, rtol: float, atol: float):
         fresh = jax.vmap(solver.pending_state)(u)
         return jax.tree_util.tree_map(lambda f, st: _rows_where(carry.pending, f, st), fresh, stepped)
 
-    @jax.jit
+    @jit
     def segment(u, carry, geom, rows, cap, steps):
         capped = eqx.tree_at(lambda s: s.step_cap, solver, cap)
 
@@ -473,7 +474,7 @@ def _ran_to_the_n_limit(spec: ModelSpec, theta: np.ndarray, free: np.ndarray) ->
     return free[:, 1] & (theta[:, 1] > 10 * N_LIMIT_COLUMN)
 
 
-_best_starts = _cached("lockstep-best", "", jax.jit(jax.vmap(engine.best_start)))
+_best_starts = _cached("lockstep-best", "", jit(jax.vmap(engine.best_start)))
 
 
 def _by_tables(program, per_table, rows_all, tables, geom, free_user, fixed_vals, *extra):
@@ -499,7 +500,7 @@ def _by_tables(program, per_table, rows_all, tables, geom, free_user, fixed_vals
 _geometry = _cached(
     "lockstep-geometry",
     "",
-    jax.jit(lambda wi, wo: _Geom(**{f: getattr(geometry_terms(wi, wo), f) for f in _Geom._fields})),
+    jit(lambda wi, wo: _Geom(**{f: getattr(geometry_terms(wi, wo), f) for f in _Geom._fields})),
 )
 
 
@@ -524,7 +525,7 @@ def _grid_starts(cfg, geom, y, sqrt_w, free_user, fixed_vals, m_grid, n_grid):
 
 @functools.lru_cache(maxsize=16)
 def _grid_program(spec: ModelSpec, k_starts: int, shared_weights: bool):
-    @jax.jit
+    @jit
     def run(geom, y, sqrt_w, free, fixed, m_grid, n_grid):
         if shared_weights:
             sqrt_w = sqrt_w[:1]
@@ -543,7 +544,7 @@ def _grid_program(spec: ModelSpec, k_starts: int, shared_weights: bool):
 
 @functools.lru_cache(maxsize=16)
 def _active_program(spec: ModelSpec):
-    @jax.jit
+    @jit
     def run(theta, free, geom, rows):
         def one(t, f, y1, w1, fu, fx):
             base = ProblemData(geom=_geometry_of(geom), y=y1, sqrt_w=w1, free=fu, theta_fixed=fx)
@@ -559,7 +560,7 @@ def _active_program(spec: ModelSpec):
 
 @functools.lru_cache(maxsize=16)
 def _answer_program(cfg: engine.EngineConfig):
-    @jax.jit
+    @jit
     def run(theta, free, code, geom, rows, robust):
         def one(t, f, cd, y1, w1, fu, fx):
             base = ProblemData(geom=_geometry_of(geom), y=y1, sqrt_w=w1, free=fu, theta_fixed=fx)

@@ -9,8 +9,9 @@ second, whether or not the program uses it). This module stores the compiled exe
 (``jax.experimental.serialize_executable``) under a key made of the function's name, its static
 configuration, the argument shapes and dtypes, the versions of jax, jaxlib and brdf-fit, a digest
 of brdf-fit's own source files (so that an edited or upgraded checkout never runs a program
-compiled from other code), the devices and the host CPU's features (the code is compiled for
-them); a later process loads it and calls it. Each file carries the SHA-256 of its payload, checked
+compiled from other code), the devices, the host CPU's features (the code is compiled for
+them) and the compiler options (:data:`brdf_fit._compiler.PROGRAM_OPTIONS`); a later process
+loads it and calls it. Each file carries the SHA-256 of its payload, checked
 before anything is loaded, so a truncated or damaged file is compiled anew rather than handed to
 XLA. A program with custom calls (LAPACK on CPU) cannot be run from such a file; it is compiled as
 plain jit compiles it, through JAX's compilation cache, which serves it to the next process. Off
@@ -31,6 +32,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from brdf_fit._compiler import PROGRAM_OPTIONS
 from brdf_fit.io import atomic_write_bytes
 
 __all__ = ["call", "enable", "enabled"]
@@ -88,7 +90,9 @@ def _key(name: str, static: str, leaves: list[Any]) -> str:
     from brdf_fit._version import __version__
 
     avals = ";".join(f"{tuple(x.shape)}:{x.dtype}" for x in leaves)
-    text = "|".join([name, static, avals, jax.__version__, __version__, source_digest(), _host()])
+    text = "|".join(
+        [name, static, avals, jax.__version__, __version__, source_digest(), _host(), repr(PROGRAM_OPTIONS)]
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
@@ -151,14 +155,14 @@ def _load_or_compile(key: str, fn: Callable[..., Any], treedef: Any, leaves: lis
             # a program with custom calls (LAPACK on CPU) needs its handlers set up by lowering,
             # which a loaded executable skips: running one segfaults, so it is not stored here,
             # and JAX's compilation cache (when on) serves it to the next process instead
-            return lowered.compile()
+            return _compile(lowered)
         # compiled anew, not taken from JAX's compilation cache: an executable that came from there
         # serialises without its kernels on XLA's CPU backend (jax 0.10: "Function ... not found"
         # when the loaded copy runs)
         before = jax.config.jax_enable_compilation_cache
         jax.config.update("jax_enable_compilation_cache", False)
         try:
-            compiled = lowered.compile()
+            compiled = _compile(lowered)
         finally:
             jax.config.update("jax_enable_compilation_cache", before)
         if "custom_call_target" in compiled.as_text():
@@ -169,3 +173,12 @@ def _load_or_compile(key: str, fn: Callable[..., Any], treedef: Any, leaves: lis
         return compiled
     except Exception:  # the cache is an optimisation; plain jit always works
         return jax.jit(flat)
+
+
+def _compile(lowered: Any) -> Any:
+    """``lowered`` compiled with the fit programs' options (:data:`brdf_fit._compiler.PROGRAM_OPTIONS`),
+    or without them where this jaxlib does not know one."""
+    try:
+        return lowered.compile(compiler_options=PROGRAM_OPTIONS)
+    except Exception:
+        return lowered.compile()

@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from brdf_fit._compiler import JitWithFallback
 from brdf_fit._errors import BRDFFitError
 from brdf_fit.fitting import Geometry, ModelSpec, geometry_terms, loss_residuals, model_values, prepare_table
 from brdf_fit.uncertainty._distributions import Prior
@@ -78,34 +79,6 @@ _model_values = eqx.filter_jit(model_values)
 #: (``scripts/bench_posterior.py``). Fits are not affected (measured: no gain), so the option is
 #: set for this one function rather than globally.
 LOG_PROB_COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
-
-
-class _JitWithFallback:
-    """``jax.jit(fn, compiler_options=...)``, falling back to plain ``jax.jit(fn)`` when this
-    jaxlib does not know an option (it says so at the first compilation), and inside other
-    transformations (jax accepts compiler options on top-level calls only)."""
-
-    def __init__(self, fn: Any, options: dict[str, Any]):
-        self.fn = fn  # the traceable function, for callers that jit it inside their own code
-        self._plain = jax.jit(fn)
-        try:
-            self._fn = jax.jit(fn, compiler_options=options)
-        except TypeError:  # a jax without compiler_options
-            self._fn = self._plain
-        self._checked = self._fn is self._plain
-
-    def __call__(self, *args: Any) -> Any:
-        if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
-            return self._plain(*args)
-        if self._checked:
-            return self._fn(*args)
-        try:
-            out = self._fn(*args)
-        except Exception:  # an unknown option; any other error is raised again by the plain jit
-            self._fn = self._plain
-            out = self._fn(*args)
-        self._checked = True
-        return out
 
 
 @functools.lru_cache(maxsize=32)
@@ -199,7 +172,7 @@ def _compiled(
         return jnp.sum(terms, axis=-1) + log_jac + ll
 
     # emcee's calls get the sum alone: one array back from the device instead of three
-    return _JitWithFallback(components, LOG_PROB_COMPILER_OPTIONS), _JitWithFallback(
+    return JitWithFallback(components, LOG_PROB_COMPILER_OPTIONS), JitWithFallback(
         total, LOG_PROB_COMPILER_OPTIONS
     )
 

@@ -81,7 +81,8 @@ def _fused_step(log_prob: Callable[[jax.Array, Any], jax.Array]) -> Any:
     Cached on ``log_prob`` (the likelihood's own functions are cached per layout, so posteriors
     of one layout share this compilation; jit then caches per shape).
     """
-    from brdf_fit.uncertainty._likelihood import LOG_PROB_COMPILER_OPTIONS, _JitWithFallback
+    from brdf_fit._compiler import JitWithFallback
+    from brdf_fit.uncertainty._likelihood import LOG_PROB_COMPILER_OPTIONS
 
     def step(x: jax.Array, lp: jax.Array, seed: jax.Array, g0: jax.Array, sigma: jax.Array, data: Any):
         nwalkers = x.shape[0]
@@ -111,7 +112,7 @@ def _fused_step(log_prob: Callable[[jax.Array, Any], jax.Array]) -> Any:
             accepted = accepted.at[mine].set(take)
         return x, lp, accepted, n_nan
 
-    return _JitWithFallback(step, LOG_PROB_COMPILER_OPTIONS)
+    return JitWithFallback(step, LOG_PROB_COMPILER_OPTIONS)
 
 
 class FusedDifferentialEvolution(_de_move_base()):
