@@ -25,38 +25,43 @@ PROGRAM_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
 
 
 class JitWithFallback:
-    """``jax.jit(fn, compiler_options=...)``, falling back to plain ``jax.jit(fn)`` when this
-    jaxlib does not know an option (it says so at the first compilation), and inside other
-    transformations (jax accepts compiler options on top-level calls only)."""
+    """``jax.jit(fn, compiler_options=..., **jit_kwargs)``, falling back to plain
+    ``jax.jit(fn, **jit_kwargs)`` when this jaxlib does not know an option (it says so at the
+    first compilation), and inside other transformations (jax accepts compiler options on
+    top-level calls only). ``jit_kwargs``: ``static_argnums``, ``static_argnames`` and the like."""
 
-    def __init__(self, fn: Any, options: dict[str, Any]):
+    def __init__(self, fn: Any, options: dict[str, Any], **jit_kwargs: Any):
         self.fn = fn  # the traceable function, for callers that jit it inside their own code
         self.options = dict(options)
-        self._plain = jax.jit(fn)
+        self._plain = jax.jit(fn, **jit_kwargs)
         try:
-            self._fn = jax.jit(fn, compiler_options=self.options)
+            self._fn = jax.jit(fn, compiler_options=self.options, **jit_kwargs)
         except TypeError:  # a jax without compiler_options
             self._fn = self._plain
         self._checked = self._fn is self._plain
 
-    def __call__(self, *args: Any) -> Any:
-        if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
-            return self._plain(*args)
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((args, kwargs))):
+            return self._plain(*args, **kwargs)
         if self._checked:
-            return self._fn(*args)
+            return self._fn(*args, **kwargs)
         try:
-            out = self._fn(*args)
+            out = self._fn(*args, **kwargs)
         except Exception:  # an unknown option; any other error is raised again by the plain jit
             self._fn = self._plain
-            out = self._fn(*args)
+            out = self._fn(*args, **kwargs)
         self._checked = True
         return out
 
-    def lower(self, *args: Any) -> Any:
+    def lower(self, *args: Any, **kwargs: Any) -> Any:
         """The lowering of the jitted function (``jax.jit(...).lower``), with the options."""
-        return self._fn.lower(*args)
+        return self._fn.lower(*args, **kwargs)
 
 
-def jit(fn: Any, options: dict[str, Any] | None = None) -> JitWithFallback:
-    """``fn`` jitted with :data:`PROGRAM_OPTIONS` (or ``options``) where this jaxlib knows them."""
-    return JitWithFallback(fn, PROGRAM_OPTIONS if options is None else options)
+def jit(fn: Any = None, *, options: dict[str, Any] | None = None, **jit_kwargs: Any) -> Any:
+    """``fn`` jitted with :data:`PROGRAM_OPTIONS` (or ``options``) where this jaxlib knows them;
+    ``jit_kwargs`` go to ``jax.jit``. Without ``fn``, a decorator (``@jit(static_argnums=0)``)."""
+    opts = PROGRAM_OPTIONS if options is None else options
+    if fn is None:
+        return lambda f: JitWithFallback(f, opts, **jit_kwargs)
+    return JitWithFallback(fn, opts, **jit_kwargs)

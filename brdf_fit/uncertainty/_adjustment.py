@@ -68,13 +68,13 @@ References
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from brdf_fit._compiler import jit
 from brdf_fit.fitting import (
     MIN_RINGS,
     ModelSpec,
@@ -291,7 +291,7 @@ class Adjustment:
         }
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "with_hessian"))
+@jit(static_argnames=("spec", "with_hessian"))
 def _residual_pieces(spec: ModelSpec, wi, wo, y, theta, index, weights, with_hessian: bool):
     """Residuals (N, C), their Jacobian (N, C, k) in ``theta[index]``, the model values (N, C) and
     the full Hessian (k, k) of ``1/2 sum weights r^2``: the Gauss-Newton ``J^T W J`` plus

@@ -22,12 +22,11 @@ The posterior's width adds ``delta delta^T`` to the noise sandwich
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from brdf_fit._compiler import jit
 from brdf_fit.fitting import ModelSpec, geometry_terms, loss_residuals, model_values
 from brdf_fit.uncertainty._likelihood import LikelihoodTerms
 from brdf_fit.uncertainty._space import SamplingSpace
@@ -69,7 +68,7 @@ def residual_noise_mean(loss: str, f: np.ndarray, cos_i: np.ndarray, noise: np.n
         return 0.5 * np.asarray(d2) * s**2
 
 
-@functools.partial(jax.jit, static_argnames=("spec",))
+@jit(static_argnames=("spec",))
 def _score_noise_mean(spec: ModelSpec, wi, wo, theta, index, weights, probe):
     """``E[score]`` (k,) of the fit's estimating equation ``sum w J r`` in ``theta[index]`` under
     ``y = f exp(t)`` with ``t`` of covariance ``diag(probe^2)``, to second order, at ``y = f``.
