@@ -7,7 +7,6 @@ one-sided answer (Self & Liang 1987).
 
 from __future__ import annotations
 
-import functools
 import statistics
 from dataclasses import dataclass
 from typing import Any
@@ -16,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from brdf_fit._compiler import jit
 from brdf_fit.fitting._covariance import gauss_newton_stats
 from brdf_fit.fitting._jacobian import residuals_and_jacobian_theta
 from brdf_fit.fitting._problem import ModelSpec, ProblemData, geometry_terms
@@ -158,7 +158,7 @@ def _released_stderr(spec: ModelSpec, kind: str, lapack: bool, wi, wo, y, w, the
     return jnp.diagonal(stderr)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@jit(static_argnums=(0, 1))
 def _released_stderr_batch(spec: ModelSpec, kind: str, wi, wo, y, w, theta, released):
     lapack = y.shape[0] > 1  # one table: no LAPACK, as the engine's program for one table
 

@@ -282,7 +282,7 @@ def active_set_update(
     return new_theta, new_free, xp.any(bind | release)
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@jit(static_argnums=0)
 def _release_gains(spec: ModelSpec, theta: jax.Array, data: ProblemData, m_values: jax.Array) -> jax.Array:
     cs = slice(2 + spec.n_channels, 2 + 2 * spec.n_channels)
 

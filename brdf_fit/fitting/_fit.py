@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from brdf_fit._compiler import jit
 from brdf_fit._errors import BRDFFitError
 from brdf_fit._progress import progress_bar
 from brdf_fit.fitting import _engine as engine
@@ -610,7 +611,7 @@ def _host_solves(
     return jax.tree_util.tree_map(lambda v: np.asarray(v)[None], out)  # a batch of one, as the engine's
 
 
-_problems_jit = jax.jit(engine.problems, static_argnums=0)
-_starts_jit = jax.jit(engine.starts, static_argnums=0)
-_active_set_jit = jax.jit(engine.active_set_step, static_argnums=0)
-_answer_jit = jax.jit(engine.answer, static_argnums=0)
+_problems_jit = jit(engine.problems, static_argnums=0)
+_starts_jit = jit(engine.starts, static_argnums=0)
+_active_set_jit = jit(engine.active_set_step, static_argnums=0)
+_answer_jit = jit(engine.answer, static_argnums=0)

@@ -6,7 +6,6 @@ every entry point accepts the same input and rejects bad input with the same mes
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -14,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from brdf_fit._compiler import jit
 from brdf_fit._errors import BRDFFitError
 from brdf_fit.fitting._losses import loss_residuals
 from brdf_fit.fitting._parameters import n_lower, parameter_names, vector_size
@@ -296,7 +296,7 @@ def stack_tables(
     return wi0, wo0, y, np.array(w), ch0
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@jit(static_argnums=0)
 def _floor_residuals(loss: str, y: Any, cos_i: Any, sqrt_w: Any) -> Any:
     """The loss residuals at a model of 0 (one compiled program, not a series of eager ones)."""
     return loss_residuals(loss, jnp.zeros_like(y), y, cos_i, sqrt_w)
