@@ -18,7 +18,8 @@
 (d) Per-texel fits: ``--texels`` tables of 64 random pairs in one ``fit_batch``, against a loop of
     SciPy fits from the engine's grid starts (a subset, extrapolated), with the time per sample and
     LM step next to ``evaluate``'s time per sample.
-(e) ``brdf-fit fit`` on a shipped Cornell RGB file with warm caches against ``python -c "import jax"``.
+(e) ``brdf-fit fit`` on a shipped Cornell RGB file with warm caches, and with empty ones (a new
+    cache folder each run), against ``python -c "import jax"``.
 (f) Per-texel fits on the peer's own recipe (``ct_ceres texel``: 16,384 texels of 64 samples at one
     shared geometry, L2, its truth ranges; our draws), side by side with the peer: runs
     interleaved, medians, fits within 1 % of the cost at the truth counted on both sides, the
@@ -395,7 +396,8 @@ def bench_texels(n_texels: int, n_samples: int, loop_subset: int, repeats: int) 
 def bench_cli(repeats: int) -> dict:
     """``brdf-fit fit`` on a shipped Cornell RGB file with warm caches (the JAX compilation cache
     and the traced-program cache, both filled by a first run), against ``python -c "import jax"``:
-    runs interleaved, medians."""
+    runs interleaved, medians; and cold, each run with a new, empty cache folder
+    (``$BRDF_FIT_CACHE_DIR``)."""
     import subprocess
     import tempfile
 
@@ -411,19 +413,26 @@ def bench_cli(repeats: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         fit_cmd = [sys.executable, "-m", "brdf_fit", "fit", str(path), "--out", tmp, "--force", "--quiet"]
 
-        def run(cmd):
+        def run(cmd, cache: str | None = None):
+            env = dict(os.environ)
+            if cache is not None:
+                env["BRDF_FIT_CACHE_DIR"] = cache
             t0 = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
+            subprocess.run(cmd, check=True, capture_output=True, env=env)
             return time.perf_counter() - t0
 
+        cold_t = []
+        for k in range(repeats):  # a new, empty cache folder each: no compiled program to load
+            cold_t.append(run(fit_cmd, cache=str(Path(tmp) / f"cold-cache-{k}")))
         run(fit_cmd)  # fills the caches
         jax_t, fit_t = [], []
         for _ in range(repeats):
             jax_t.append(run([sys.executable, "-c", "import jax"]))
             fit_t.append(run(fit_cmd))
-    j, f = statistics.median(jax_t), statistics.median(fit_t)
+    j, f, c = statistics.median(jax_t), statistics.median(fit_t), statistics.median(cold_t)
     return {"file": path.name, "import_jax_s": j, "cli_fit_s": f, "above_import_jax_s": f - j,
-            "import_jax_runs_s": jax_t, "cli_fit_runs_s": fit_t}  # fmt: skip
+            "cold_cli_fit_s": c, "cold_above_import_jax_s": c - j,
+            "import_jax_runs_s": jax_t, "cli_fit_runs_s": fit_t, "cold_cli_fit_runs_s": cold_t}  # fmt: skip
 
 
 # ---------------------------------------------------------------- (c) the C++ peer, side by side
@@ -654,6 +663,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--skip-batch", action="store_true")
     ap.add_argument("--only-texels", action="store_true", help="run (f) alone")
+    ap.add_argument("--only-cli", action="store_true", help="run (e) alone")
     ap.add_argument("--texels", type=int, default=16384, help="per-texel fits (d): texels of 64 samples")
     args = ap.parse_args(argv)
 
@@ -662,6 +672,11 @@ def main(argv: list[str] | None = None) -> int:
         f = bench_peer_texels(find_ceres(args.ceres), args.texels, args.repeats)
         print(json.dumps(f, indent=1))
         args.json.write_text(json.dumps({"peer_texels": f}, indent=2) + "\n")
+        return 0
+    if args.only_cli:
+        e = bench_cli(args.repeats)
+        print(json.dumps(e, indent=1))
+        args.json.write_text(json.dumps({"cli": e}, indent=2) + "\n")
         return 0
     a = bench_one(args.samples, args.repeats)
     b = None
@@ -706,7 +721,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(
             f"\n(e) brdf-fit fit {e['file']}, warm caches: {e['cli_fit_s']:.2f} s, python -c 'import jax' "
-            f"{e['import_jax_s']:.2f} s: {e['above_import_jax_s']:.2f} s above it (goal <= 1.0 s)"
+            f"{e['import_jax_s']:.2f} s: {e['above_import_jax_s']:.2f} s above it (goal <= 1.0 s); empty "
+            f"caches: {e['cold_cli_fit_s']:.2f} s, {e['cold_above_import_jax_s']:.2f} s above it "
+            "(goal <= 3.0 s)"
         )
 
     runs, first = len(f["fit_batch_runs_s"]), f["fit_batch_first_call_s"]
