@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from references import gauss_newton_stats_svd
 
-from brdf_fit.fitting._covariance import ILL_CONDITIONED, gauss_newton_stats
+from brdf_fit.fitting._covariance import GRAM_CONDITION, ILL_CONDITIONED, gauss_newton_stats, gram_untrusted
 
 
 def jacobian(cond: float, m: int = 400, p: int = 4, seed: int = 0) -> np.ndarray:
@@ -99,3 +99,62 @@ def test_hc3_sandwich_matches_the_hat_matrix_formula(shape):
     np.testing.assert_allclose(got, want, rtol=1e-10)
     if len(shape) == 2:  # the engine's robust covariance is this HC3, one residual per row
         np.testing.assert_allclose(np.asarray(robust.covariance), want, rtol=1e-10)
+
+
+GRAM_CASES = {
+    "well-conditioned": (jacobian(10.0), np.ones(4, bool)),
+    "held-parameter": (jacobian(10.0), np.array([True, False, True, True])),
+    "zero-column": (np.where(np.arange(4) == 1, 0.0, jacobian(10.0)), np.ones(4, bool)),
+    "condition-1e4": (jacobian(1e4), np.ones(4, bool)),
+    "few-rows": (jacobian(30.0, m=6), np.ones(4, bool)),
+}
+
+
+@pytest.mark.parametrize("kind", ["robust", "gauss-newton"])
+def test_the_gram_route_matches_the_qr_route_where_it_is_trusted(kind):
+    """gauss_newton_stats(gram=True) (CholeskyQR2) against the QR and SVD by LAPACK, a batch of
+    tables under vmap as the batch solver runs it: every field to a relative 1e-9 (cond up to
+    1e4, cond^2 eps ~ 1e-8 on the covariance), the held parameter's 0 and the zero column's inf
+    standard error alike, and none of these tables named for the QR by gram_untrusted.
+
+    Two backward-stable routes agree on the covariance to about cond^2 eps (as in
+    test_covariance_matches_the_numpy_svd_reference): 1e-10 for the tables of condition
+    <= 30, a few 1e-8 for the one of 1e4."""
+    cases = list(GRAM_CASES.values())
+    rng = np.random.default_rng(2)
+    m = max(j.shape[0] for j, _ in cases)
+    # tables of m rows: the short one padded with zero rows (no residual, no Jacobian), as a
+    # table with fewer valid samples is in a batch
+    j = np.stack([np.pad(j, ((0, m - j.shape[0]), (0, 0))) for j, _ in cases])
+    r = rng.standard_normal(j.shape[:2]) * (np.abs(j).sum(axis=2) > 0)
+    free = np.stack([f for _, f in cases])
+    with jax.enable_x64(True):
+        run = jax.jit(
+            jax.vmap(lambda j, r, f, g: gauss_newton_stats(j, r, f, kind, gram=g), (0, 0, 0, None)),
+            static_argnums=3,
+        )
+        qr, gr = (run(jnp.asarray(j), jnp.asarray(r), jnp.asarray(free), g) for g in (False, True))
+        qr, gr = ({k: np.asarray(v) for k, v in s._asdict().items()} for s in (qr, gr))
+    assert not np.any(gram_untrusted(gr["condition_number"]))
+    rel = np.maximum(1e-10, 10 * qr["condition_number"] ** 2 * np.finfo(float).eps)
+    for name in ("covariance", "correlation", "stderr", "condition_number", "s2"):
+        for k in range(len(cases)):
+            np.testing.assert_allclose(gr[name][k], qr[name][k], rtol=rel[k], atol=1e-300, err_msg=name)
+    for name in ("identified", "dof"):
+        np.testing.assert_array_equal(gr[name], qr[name])
+    assert np.isinf(gr["stderr"][2, 1]) and gr["stderr"][1, 1] == 0.0
+
+
+def test_an_ill_conditioned_table_is_named_for_the_qr_route():
+    """cond 1e9 (cond^2 eps > 1: the Gram route cannot resolve it) and a singular identified block:
+    gram_untrusted names both, so the batch solver gives them the QR route's answer
+    (tests/test_lockstep.py), and the Gram route's own figures for them are never shown."""
+    j_ill = jacobian(1e9)
+    j_singular = np.stack([j_ill[:, 0], 2.0 * j_ill[:, 0], j_ill[:, 2], j_ill[:, 3]], axis=1)
+    r = np.random.default_rng(3).standard_normal(j_ill.shape[0])
+    with jax.enable_x64(True):
+        for j in (j_ill, j_singular):
+            stats = gauss_newton_stats(jnp.asarray(j), jnp.asarray(r), jnp.ones(4, bool), gram=True)
+            assert gram_untrusted(np.asarray(stats.condition_number))
+    assert gram_untrusted(np.array([np.nan, np.inf, 2 * GRAM_CONDITION])).all()
+    assert not gram_untrusted(np.array([1.0, GRAM_CONDITION])).any()

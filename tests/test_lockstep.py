@@ -267,3 +267,45 @@ def test_the_n_limit_retry_never_makes_an_answer_worse(texels, monkeypatch):
     assert with_retry.cost[0] < 0.5 * without.cost[0] and with_retry.theta[0, 1] < 10
     np.testing.assert_array_equal(with_retry.theta[1], without.theta[1])
     assert list(with_retry.status) == list(without.status) == ["converged", "converged"]
+
+
+@pytest.mark.parametrize("covariance", ["robust", "gauss-newton"])
+def test_the_tables_named_for_the_qr_covariance_get_the_qr_answer(texels, monkeypatch, covariance):
+    """The answers' covariance by the Gram matrix (CholeskyQR2), with the tables that
+    gram_untrusted names (a condition number above GRAM_CONDITION or not finite) answered again by
+    the QR program: with the threshold lowered to the batch's median condition number, those tables
+    get exactly the answer of a batch answered by the QR alone, and the others the same to
+    cond^2 eps. A table whose lobe no sample sees (m and n unidentified: zero Jacobian columns)
+    keeps its infinite standard errors, and the QR program runs only when some table needs it."""
+    from brdf_fit.fitting import _covariance
+
+    wi, wo, values = texels
+    unseen = np.asarray(bf.evaluate(bf.CookTorrance(m=1e-4, kd=[0.3], ks=[0.5], n=1.5), wi, wo))
+    tables = np.concatenate([values, unseen[None]])
+    fit = lambda: bf.fit_batch(tables, wi, wo, channels=["Y"], covariance=covariance)  # noqa: E731
+    programs = []
+    answer_program = _lockstep._answer_program
+    monkeypatch.setattr(
+        _lockstep, "_answer_program", lambda cfg: programs.append(cfg.gram) or answer_program(cfg)
+    )
+    gram = fit()
+    monkeypatch.setattr(_lockstep, "GRAM_MAX_PARAMETERS", 0)  # every table by the QR
+    qr = fit()
+    monkeypatch.setattr(_lockstep, "GRAM_MAX_PARAMETERS", _covariance.GRAM_MAX_PARAMETERS)
+    cond = qr.condition_number
+    assert np.all(np.isfinite(cond))
+    monkeypatch.setattr(_covariance, "GRAM_CONDITION", float(np.median(cond)))
+    mixed = fit()
+    assert programs == [True, False, True, False]  # none named; all by the QR; the named ones
+    named = ~(cond <= np.median(cond))
+    assert 3 <= np.sum(named) <= 9
+    for res in (gram, mixed):
+        np.testing.assert_array_equal(res.theta, qr.theta)
+        np.testing.assert_array_equal(np.isinf(res.stderr_vector), np.isinf(qr.stderr_vector))
+    assert np.all(np.isinf(qr.stderr_vector[-1, :2]))
+    for name in ("stderr_vector", "covariance", "condition_number"):
+        got, want = getattr(mixed, name), getattr(qr, name)
+        np.testing.assert_array_equal(got[named], want[named], err_msg=name)
+        rel = np.maximum(1e-10, 10 * cond**2 * np.finfo(float).eps)
+        for k in np.flatnonzero(~named):
+            np.testing.assert_allclose(getattr(gram, name)[k], want[k], rtol=rel[k], err_msg=name)

@@ -8,7 +8,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from brdf_fit.fitting._small_linalg import householder_r, jacobi_svd, thin_svd
+from brdf_fit.fitting._small_linalg import (
+    cholesky_qr2,
+    cholesky_upper,
+    gram,
+    gram_svd,
+    householder_r,
+    jacobi_svd,
+    thin_svd,
+    upper_inverse,
+)
 
 _svd = jax.jit(thin_svd)
 
@@ -76,3 +85,50 @@ def test_square_jacobi_of_a_diagonal_matrix_is_exact():
     s, vt = jax.jit(jacobi_svd)(jnp.diag(jnp.array([1.0, 3.0, 2.0])))
     np.testing.assert_array_equal(np.asarray(s), [3.0, 2.0, 1.0])
     np.testing.assert_array_equal(np.abs(np.asarray(vt)), [[0, 1, 0], [0, 0, 1], [1, 0, 0]])
+
+
+@pytest.mark.parametrize("cond", [1e2, 1e5])
+def test_cholesky_qr2_is_a_backward_stable_qr_where_cond_squared_eps_is_small(cond):
+    """CholeskyQR2's R against LAPACK's (up to the signs of its rows, which CholeskyQR2 makes
+    positive) to the rounding unit of the largest singular value, and its Q orthonormal to the
+    rounding unit: the second pass repairs the squared condition of the Gram matrix."""
+    a = _matrix(400, 4, cond, seed=2) * np.array([1e-3, 1.0, 1e2, 1e3])
+    q, r = (np.asarray(x) for x in jax.jit(cholesky_qr2)(jnp.asarray(a)))
+    r_ref = np.linalg.qr(a, mode="r")
+    signs = np.sign(np.diag(r_ref))
+    np.testing.assert_allclose(r, signs[:, None] * r_ref, rtol=0, atol=1e-13 * np.linalg.norm(a, 2))
+    np.testing.assert_allclose(q.T @ q, np.eye(4), atol=1e-14)
+    np.testing.assert_allclose(q @ r, a, atol=1e-13 * np.linalg.norm(a, 2))
+    s, _ = (np.asarray(x) for x in jax.jit(gram_svd)(jnp.asarray(a)))
+    s_ref = np.linalg.svd(a, compute_uv=False)
+    np.testing.assert_allclose(s, s_ref, rtol=0, atol=50 * np.finfo(float).eps * s_ref[0])
+
+
+def test_cholesky_upper_gives_a_zero_row_for_a_zero_or_dependent_column():
+    """The zero-pivot guard: a zero column and one equal to another column give zero rows of R
+    (no square root of round-off, no NaN), and the other rows are the Cholesky factor of the
+    rest; upper_inverse then inverts the block of the non-zero pivots."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(30, 5))
+    a[:, 1] = 0.0
+    a[:, 3] = a[:, 0]
+    r = np.asarray(jax.jit(lambda x: cholesky_upper(gram(x)))(jnp.asarray(a)))
+    assert np.all(np.isfinite(r))
+    np.testing.assert_array_equal(r[[1, 3]], 0.0)
+    keep = [0, 2, 4]
+    r_ref = np.linalg.cholesky(a[:, keep].T @ a[:, keep]).T
+    np.testing.assert_allclose(r[np.ix_(keep, keep)], r_ref, rtol=1e-12)
+    w = np.asarray(jax.jit(upper_inverse)(jnp.asarray(r)))
+    np.testing.assert_allclose(w[np.ix_(keep, keep)], np.linalg.inv(r_ref), rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(w[[1, 3]], 0.0)
+    np.testing.assert_array_equal(w[:, [1, 3]], 0.0)
+    s, _ = jax.jit(gram_svd)(jnp.asarray(a))
+    assert np.sum(np.asarray(s) == 0.0) == 2
+
+
+def test_gram_is_the_weighted_matrix_product():
+    rng = np.random.default_rng(5)
+    a, w = rng.normal(size=(40, 3)), rng.random(40)
+    np.testing.assert_allclose(
+        np.asarray(gram(jnp.asarray(a), jnp.asarray(w))), a.T @ (w[:, None] * a), rtol=1e-13
+    )

@@ -37,16 +37,41 @@ References
 - Long, J. S. & Ervin, L. H. 2000. "Using Heteroscedasticity Consistent Standard Errors in the
   Linear Regression Model". The American Statistician 54(3), 217-224: HC3 holds its coverage in
   small samples where HC0 and HC1 understate the error; they recommend it by default.
+- Golub, G. H. & Van Loan, C. F. 2013. *Matrix Computations*, 4th ed.: the QR (sec. 5.2), the
+  SVD through it (sec. 5.4.5), the Cholesky factorisation (sec. 4.2) of the Gram route.
+- Higham, N. J. 2002. *Accuracy and Stability of Numerical Algorithms*, 2nd ed., SIAM, ch. 10
+  (Cholesky) and sec. 20.4 (the normal equations square the condition number).
+- Yamamoto, Y., Nakatsukasa, Y., Yanagisawa, Y. & Fukaya, T. 2015. "Roundoff error analysis of
+  the CholeskyQR2 algorithm". Electronic Transactions on Numerical Analysis 44, 306-326.
 """
 
 from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-__all__ = ["COVARIANCES", "ILL_CONDITIONED", "GaussNewtonStats", "gauss_newton_stats", "hc3_sandwich"]
+__all__ = [
+    "COVARIANCES",
+    "GRAM_CONDITION",
+    "GRAM_MAX_PARAMETERS",
+    "ILL_CONDITIONED",
+    "GaussNewtonStats",
+    "gauss_newton_stats",
+    "gram_untrusted",
+    "hc3_sandwich",
+]
 
 #: Scale-free condition number above which the covariance is not trusted.
 ILL_CONDITIONED = 1e8
+#: Scale-free condition number up to which the covariance by the Gram matrix (``gram=True`` of
+#: :func:`gauss_newton_stats`) is kept: its CholeskyQR2 is backward stable while ``cond^2 eps`` is
+#: well below 1 (here at most 2e-6; Yamamoto et al. 2015), and then agrees with the QR and SVD
+#: route as that agrees with itself (``tests/test_fit_covariance.py``). Above it, and where the
+#: condition number is not finite, the caller computes the covariance again by the QR
+#: (:func:`gram_untrusted`).
+GRAM_CONDITION = 1e5
+#: Parameters up to which the batch solver's answers take the Gram route: its Cholesky and
+#: Jacobi SVD are unrolled over P (a program that grows like P^3, where LAPACK's QR does not).
+GRAM_MAX_PARAMETERS = 8
 #: Kinds of covariance ``fit(covariance=...)`` computes: ``"auto"`` is ``"rings"`` where the
 #: residuals are structured and ``"robust"`` elsewhere (:func:`brdf_fit.fit`); ``"rings"`` is the
 #: covariance over incidence angles of :func:`brdf_fit.fitting.misfit_covariance` (one table of
@@ -71,8 +96,20 @@ class GaussNewtonStats(NamedTuple):
     s2: Any
 
 
+def gram_untrusted(condition_number: Any) -> Any:
+    """The tables whose covariance by the Gram matrix is to be computed again by the QR: a
+    condition number above :data:`GRAM_CONDITION`, infinite (a singular identified block, which
+    the Gram cannot tell from a merely ill-conditioned one) or NaN. NumPy or jax arrays."""
+    return ~(condition_number <= GRAM_CONDITION)
+
+
 def gauss_newton_stats(
-    jac_theta: Any, residuals: Any, free: Any, kind: Any = "robust", lapack: bool = True
+    jac_theta: Any,
+    residuals: Any,
+    free: Any,
+    kind: Any = "robust",
+    lapack: bool = True,
+    gram: bool = False,
 ) -> GaussNewtonStats:
     """Covariance from the Jacobian ``d r / d theta`` (M, P) and residuals (M,) at the solution, in
     ``jax.numpy`` (jit / vmap over tables).
@@ -94,10 +131,21 @@ def gauss_newton_stats(
     LAPACK (the fastest for a batch of many tables), or by :mod:`brdf_fit.fitting` (a program
     without LAPACK, for one table: loading LAPACK costs a new process more than the factorisation
     of one Jacobian); both are backward stable and agree to rounding.
+
+    ``gram``: the R factor of Jn by CholeskyQR2 instead, from its Gram matrix ``Jn^T Jn``
+    (:func:`brdf_fit.fitting._small_linalg.cholesky_qr2`: two fused passes over the rows, P x P
+    Cholesky factorisations, then the Jacobi SVD of R; ``lapack`` is then not used), the leverages
+    from its orthonormal Q and the HC3 meat as fused sums: a fraction of the QR's time for a batch
+    of many small tables under ``vmap``. Forming the Gram squares the condition number (Higham
+    2002, "Accuracy and Stability of Numerical Algorithms", sec. 20.4), which the second pass of
+    CholeskyQR2 repairs only while ``cond^2 eps`` is well below 1 (Yamamoto et al. 2015, ETNA 44):
+    the caller computes the tables that :func:`gram_untrusted` names (a condition number above
+    :data:`GRAM_CONDITION` or not finite) again without it (the batch solver,
+    :mod:`brdf_fit.fitting._lockstep`).
     """
     import jax.numpy as jnp
 
-    from brdf_fit.fitting._small_linalg import thin_svd
+    from brdf_fit.fitting._small_linalg import cholesky_qr2, jacobi_svd, thin_svd
 
     j, r = jac_theta, residuals
     p = j.shape[1]
@@ -116,7 +164,14 @@ def gauss_newton_stats(
     # The SVD of Jn through a Householder QR (Golub & Van Loan 2013, sec. 5.4.5): the singular
     # values and right vectors of the P x P factor R are those of Jn to working precision, and
     # the QR of a tall matrix costs a fraction of its SVD with U (about 1/4 at 100,000 x 4)
-    if lapack:
+    leverages = None
+    if gram:  # Jn^T Jn is P x P whatever the rows: no padding needed
+        q, r_factor = cholesky_qr2(jn)
+        sv, vt = jacobi_svd(r_factor)
+        # the squared row norms of the orthonormal Q: the leverages to the rounding unit (those of
+        # U = Jn V S^-1 lose digits to cancellation where a leverage is near 1)
+        leverages = jnp.sum(q * q, axis=1)
+    elif lapack:
         _, sv, vt = jnp.linalg.svd(jnp.linalg.qr(jn_rows, mode="r"))
     else:
         sv, vt = thin_svd(jn_rows)
@@ -128,7 +183,7 @@ def gauss_newton_stats(
     singular = (n_id > 0) & ~(s_min > 0)
 
     def robust_cov():
-        return hc3_sandwich(jn, r, (vt, inv_s2), xp=jnp)
+        return hc3_sandwich(jn, r, (vt, inv_s2), xp=jnp, leverages=leverages)
 
     if isinstance(kind, str):
         cov_n = jnp.sum(r * r) / dof * bread if kind == "gauss-newton" else robust_cov()
@@ -156,7 +211,9 @@ def gauss_newton_stats(
     )
 
 
-def hc3_sandwich(j: Any, r: Any, svd: tuple[Any, Any] | None = None, xp: Any = None) -> Any:
+def hc3_sandwich(
+    j: Any, r: Any, svd: tuple[Any, Any] | None = None, xp: Any = None, leverages: Any = None
+) -> Any:
     """The HC3 sandwich ``(J^T J)^-1 (sum_g s_g s_g^T) (J^T J)^-1`` of residuals ``r`` and their
     Jacobian ``j`` (both weighted, ``sqrt(w) r`` and ``sqrt(w) J``), in ``xp`` (NumPy, or
     jax.numpy by default: under jit and vmap).
@@ -171,6 +228,11 @@ def hc3_sandwich(j: Any, r: Any, svd: tuple[Any, Any] | None = None, xp: Any = N
     from the SVD ``J = U S V^T``: ``svd = (vt (P, P), inv_s2 (P,))`` when the caller has it, with
     ``inv_s2 = 1 / s^2`` for the singular triplets kept and 0 for those left out (a pseudo-inverse
     on the identified block); otherwise the thin SVD of ``j``, every non-zero singular value kept.
+
+    ``leverages`` (M,) (jax.numpy, ``j`` (M, P)): the ``h_i`` when the caller has them (the Gram
+    route of :func:`gauss_newton_stats`, from its orthonormal Q); the meat is then the weighted
+    Gram of :func:`brdf_fit.fitting._small_linalg.gram` (weights ``r^2 / (1 - h)^2``), elementwise
+    sums over the rows rather than matrix products: faster under ``vmap`` over many small tables.
 
     References
     ----------
@@ -189,9 +251,17 @@ def hc3_sandwich(j: Any, r: Any, svd: tuple[Any, Any] | None = None, xp: Any = N
     else:
         vt, inv_s2 = svd
     bread = (vt.T * inv_s2) @ vt
-    us = (jf @ vt.T) * xp.sqrt(inv_s2)  # U over the kept triplets (0 in the others' columns)
+    if leverages is None:
+        us = (jf @ vt.T) * xp.sqrt(inv_s2)  # U over the kept triplets (0 in the others' columns)
+        lev = xp.sum(us * us, axis=1)
+    else:
+        lev = leverages
     # a leverage of 1 (a residual that a parameter of its own fits exactly) would divide by 0
-    lev = xp.minimum(xp.sum(us * us, axis=1), 1.0 - 1e-12)
+    lev = xp.minimum(lev, 1.0 - 1e-12)
+    if leverages is not None and j.ndim == 2:
+        from brdf_fit.fitting._small_linalg import gram
+
+        return bread @ gram(jf, (rf / (1.0 - lev)) ** 2) @ bread
     scores = jf * (rf / (1.0 - lev))[:, None]
     if j.ndim == 3:
         scores = scores.reshape(j.shape).sum(axis=1)

@@ -114,6 +114,9 @@ class EngineConfig(eqx.Module):
     #: small table: a program that a new process runs without loading LAPACK, which costs it more
     #: than the factorisation; brdf_fit.fitting.gauss_newton_stats)
     lapack: bool = eqx.field(static=True, default=True)
+    #: the covariance by the Gram matrix (gauss_newton_stats' ``gram``): the batch solver's answers
+    #: of few parameters, which computes the tables that ``gram_untrusted`` names again without it
+    gram: bool = eqx.field(static=True, default=False)
     #: the answer carries the Jacobian (M, P) of the weighted residuals in theta: fit() of one
     #: table, for the covariance over incidence rings (brdf_fit.fitting._clusters); not for batches, whose
     #: Jacobians would cost memory (B, M, P)
@@ -518,7 +521,9 @@ def answer(
         dg = diagnose(cfg.spec, _safe(theta), base)
     r = dg.r
     cost = 0.5 * jnp.sum(r * r)
-    stats = gauss_newton_stats(jnp.nan_to_num(dg.jac), jnp.nan_to_num(r), free, robust, cfg.lapack)
+    stats = gauss_newton_stats(
+        jnp.nan_to_num(dg.jac), jnp.nan_to_num(r), free, robust, cfg.lapack, gram=cfg.gram
+    )
     return Answer(
         theta=theta,
         free=free,
@@ -736,6 +741,6 @@ def run_batch(cfg: EngineConfig, *arrays: jax.Array) -> TableFit:
 
     if program_cache.enabled():
         key = f"{cfg.solver}|{cfg.rtol!r}|{cfg.atol!r}|{cfg.k_starts}|{cfg.max_steps}|"
-        key += f"{cfg.grid}|{cfg.subsample}|{cfg.rounds}|{cfg.lapack}|{cfg.jacobian}"
+        key += f"{cfg.grid}|{cfg.subsample}|{cfg.rounds}|{cfg.lapack}|{cfg.gram}|{cfg.jacobian}"
         return program_cache.call("engine", key, lambda spec, *a: _batched(cfg)(*a), cfg.spec, *arrays)
     return compiled(cfg)(*arrays)

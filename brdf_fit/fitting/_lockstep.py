@@ -41,6 +41,7 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any, NamedTuple
 
@@ -51,6 +52,7 @@ import numpy as np
 import optimistix as optx
 
 from brdf_fit.fitting import _engine as engine
+from brdf_fit.fitting._covariance import GRAM_MAX_PARAMETERS, gram_untrusted
 from brdf_fit.fitting._jacobian import compact_jacobian_theta, residuals_and_jacobian_theta
 from brdf_fit.fitting._lm import _State, fused_lm
 from brdf_fit.fitting._losses import linear_weights
@@ -452,11 +454,33 @@ def fit_tables(
         th2, code2, steps2, _ = solve(theta1[again], free1[again], sel)
         theta[sel], free[sel], code[sel] = th2, free1[again], code2
         steps[sel] += steps2
-    everything = np.arange(b)
-    ans = _by_tables(
-        _answer_program(cfg), (theta, free, code), rows_all, everything, geom, free_user, fixed_vals, robust
-    )
+    ans = _answers(cfg, theta, free, code, rows_all, geom, free_user, fixed_vals, robust)
     return engine.TableFit(answer=ans, steps=steps, rounds=rounds, starts=log, capped=np.zeros(b, bool))
+
+
+def _answers(cfg, theta, free, code, rows_all, geom, free_user, fixed_vals, robust) -> engine.Answer:
+    """The answers of all tables (:func:`brdf_fit.fitting._engine.answer`). With few parameters
+    their covariance comes from the Gram matrix (``gauss_newton_stats(gram=True)``, a fraction
+    of the QR's time over many small tables); the tables whose condition number is too large for
+    it (:func:`~brdf_fit.fitting._covariance.gram_untrusted`) get the answer of the QR program
+    instead, which is compiled only when some table needs it. Both programs compute everything
+    else alike, so only the covariance differs, to about ``cond^2 eps`` where the Gram's is kept."""
+    per_table, everything = (theta, free, code), np.arange(theta.shape[0])
+    extra = (geom, free_user, fixed_vals, robust)
+    if cfg.spec.size > GRAM_MAX_PARAMETERS:
+        return _by_tables(_answer_program(cfg), per_table, rows_all, everything, *extra)
+    ans = _by_tables(
+        _answer_program(dataclasses.replace(cfg, gram=True)), per_table, rows_all, everything, *extra
+    )
+    again = np.flatnonzero(gram_untrusted(ans.stats.condition_number))
+    if again.size:
+        qr = dataclasses.replace(cfg, gram=False)
+        fixed = _by_tables(_answer_program(qr), tuple(v[again] for v in per_table), rows_all, again, *extra)
+        for mine, theirs in zip(
+            jax.tree_util.tree_leaves(ans), jax.tree_util.tree_leaves(fixed), strict=True
+        ):
+            mine[again] = theirs
+    return ans
 
 
 def _ran_to_the_n_limit(spec: ModelSpec, theta: np.ndarray, free: np.ndarray) -> np.ndarray:
@@ -567,5 +591,5 @@ def _answer_program(cfg: engine.EngineConfig):
 
         return jax.vmap(one)(theta, free, code, rows.y, rows.sqrt_w, rows.free, rows.fixed)
 
-    key = f"{_spec_key(cfg.spec)}|{cfg.lapack}|{cfg.jacobian}"
+    key = f"{_spec_key(cfg.spec)}|{cfg.lapack}|{cfg.gram}|{cfg.jacobian}"
     return _cached("lockstep-answer", key, run)

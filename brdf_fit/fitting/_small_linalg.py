@@ -17,6 +17,27 @@ LAPACK stays the faster choice for a batch of many tables
 - :func:`jacobi_svd`: the one-sided Jacobi SVD of the small square R (Hestenes 1958; Demmel &
   Veselić 1992, "Jacobi's method is more accurate than QR", SIAM J. Matrix Anal. Appl. 13(4)),
   whose small singular values keep their relative accuracy when the columns are scaled alike.
+- :func:`gram_svd`: the same ``(s, vt)`` through CholeskyQR2 (Fukaya et al. 2014; Yamamoto et
+  al. 2015): the Cholesky factor ``R1`` of the Gram matrix ``A^T A`` (:func:`cholesky_upper`),
+  ``Q1 = A R1^-1``, then once more on ``Q1``: ``R = R2 R1``, then :func:`jacobi_svd` of ``R``.
+  Two passes over the rows, each fused into a single reduction, where the Householder QR makes
+  ``3 P``. Forming ``A^T A`` squares the condition number (Higham 2002, "Accuracy and Stability
+  of Numerical Algorithms", 2nd ed., SIAM, sec. 20.4; the Cholesky factor is backward stable for
+  the Gram it is given, sec. 10.1), so ``R1`` alone carries relative errors of ``cond(A)^2 eps``
+  and ``Q1`` is orthonormal only to that; the second pass, on a ``Q1`` of condition near 1,
+  restores a backward-stable ``R`` as long as ``cond(A)^2 eps`` is well below 1 (Yamamoto et al.
+  2015, Theorem 3.3): a caller uses it only where it checks the condition number it returns
+  (:func:`brdf_fit.fitting.gauss_newton_stats` with ``gram=True``).
+
+References
+----------
+- Golub, G. H. & Van Loan, C. F. 2013. *Matrix Computations*, 4th ed., Johns Hopkins.
+- Higham, N. J. 2002. *Accuracy and Stability of Numerical Algorithms*, 2nd ed., SIAM.
+- Fukaya, T., Nakatsukasa, Y., Yanagisawa, Y. & Yamamoto, Y. 2014. "CholeskyQR2: a simple and
+  communication-avoiding algorithm for computing a tall-skinny QR factorization on a large-scale
+  parallel system". ScalA '14, 31-38.
+- Yamamoto, Y., Nakatsukasa, Y., Yanagisawa, Y. & Fukaya, T. 2015. "Roundoff error analysis of
+  the CholeskyQR2 algorithm". Electronic Transactions on Numerical Analysis 44, 306-326.
 """
 
 from __future__ import annotations
@@ -27,11 +48,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["householder_r", "jacobi_svd", "thin_svd"]
+__all__ = [
+    "cholesky_qr2",
+    "cholesky_upper",
+    "gram",
+    "gram_svd",
+    "householder_r",
+    "jacobi_svd",
+    "thin_svd",
+    "upper_inverse",
+]
 
 #: Sweeps of the one-sided Jacobi method at most; it converges quadratically, in 5-10 sweeps to
 #: working precision for the matrices of a fit (P <= 64).
 MAX_SWEEPS = 30
+#: A Cholesky pivot at most this many rounding units of the largest diagonal entry is taken as 0
+#: (its row of R set to 0): the column is dependent on the ones before it to working precision of
+#: the Gram matrix, whose rounding alone leaves pivots of this size (Higham 2002, Theorem 10.3).
+PIVOT_EPS = 64
+#: Up to this size the Jacobi sweeps are unrolled over their P (P - 1) / 2 column pairs.
+UNROLLED_PAIRS_P = 8
 
 
 def householder_r(a: jax.Array) -> jax.Array:
@@ -78,42 +114,160 @@ def jacobi_svd(r: jax.Array) -> tuple[jax.Array, jax.Array]:
     if p == 1:
         s = jnp.abs(r[0])
         return s, jnp.ones((1, 1), r.dtype)
-    ii, jj = (jnp.asarray(x) for x in _pairs(p))
+    ii, jj = _pairs(p)
     eps = jnp.finfo(r.dtype).eps
 
-    def rotate(k, state):
-        a, v, off = state
-        i, j = ii[k], jj[k]
-        ai, aj = a[:, i], a[:, j]
-        alpha, beta, gamma = jnp.sum(ai * ai), jnp.sum(aj * aj), jnp.sum(ai * aj)
+    def turn(ai, aj, vi, vj, off, dot, comb):
+        """The rotation of the column pair ``(ai, aj)`` (and of V's ``(vi, vj)``) that makes them
+        orthogonal, and ``off`` updated with their cosine before it; ``dot(x, y)`` and
+        ``comb(a, x, b, y) = a x + b y`` of the columns' representation."""
+        alpha, beta, gamma = dot(ai, ai), dot(aj, aj), dot(ai, aj)
         scale = jnp.sqrt(alpha * beta)
-        turn = jnp.abs(gamma) > eps * scale
-        g = jnp.where(turn, gamma, 1.0)
+        # a pair already orthogonal to working precision is left as it is (no division by ~0)
+        on = jnp.abs(gamma) > eps * scale
+        g = jnp.where(on, gamma, 1.0)
         zeta = (beta - alpha) / (2.0 * g)
         t = jnp.where(zeta >= 0, 1.0, -1.0) / (jnp.abs(zeta) + jnp.sqrt(1.0 + zeta * zeta))
-        c = jnp.where(turn, 1.0 / jnp.sqrt(1.0 + t * t), 1.0)
-        s = jnp.where(turn, c * t, 0.0)
-        a = a.at[:, i].set(c * ai - s * aj).at[:, j].set(s * ai + c * aj)
-        vi, vj = v[:, i], v[:, j]
-        v = v.at[:, i].set(c * vi - s * vj).at[:, j].set(s * vi + c * vj)
+        c = jnp.where(on, 1.0 / jnp.sqrt(1.0 + t * t), 1.0)
+        s = jnp.where(on, c * t, 0.0)
         rel = jnp.abs(gamma) / jnp.where(scale > 0, scale, 1.0)
-        return a, v, jnp.maximum(off, jnp.where(scale > 0, rel, 0.0))
-
-    def sweep(state):
-        a, v, _, n = state
-        a, v, off = jax.lax.fori_loop(0, ii.size, rotate, (a, v, jnp.zeros((), r.dtype)))
-        return a, v, off, n + 1
+        off = jnp.maximum(off, jnp.where(scale > 0, rel, 0.0))
+        return comb(c, ai, -s, aj), comb(s, ai, c, aj), comb(c, vi, -s, vj), comb(s, vi, c, vj), off
 
     def unfinished(state):
-        return (state[2] > eps) & (state[3] < MAX_SWEEPS)
+        return (state[-2] > eps) & (state[-1] < MAX_SWEEPS)
 
-    init = (r, jnp.eye(p, dtype=r.dtype), jnp.asarray(jnp.inf, r.dtype), jnp.asarray(0))
-    a, v, _, _ = jax.lax.while_loop(unfinished, sweep, init)
+    zero, inf, eye = jnp.zeros((), r.dtype), jnp.asarray(jnp.inf, r.dtype), jnp.eye(p, dtype=r.dtype)
+    if p <= UNROLLED_PAIRS_P:
+        # Entry by entry, the pairs at static indices: every entry a scalar, so that under vmap
+        # over many small matrices each operation is one vector operation over the batch (on the
+        # (P, P) arrays, the rotations' short reductions and updates at dynamic indices ran
+        # 4 x 4 matrices several times slower).
+        def dot(x, y):
+            return sum((xk * yk for xk, yk in zip(x, y, strict=True)), start=zero)
+
+        def comb(a, x, b, y):
+            return tuple(a * xk + b * yk for xk, yk in zip(x, y, strict=True))
+
+        def sweep_entries(state):
+            ac, vc, _, n = state
+            ac, vc, off = list(ac), list(vc), zero
+            for i, j in zip(ii.tolist(), jj.tolist(), strict=True):
+                ac[i], ac[j], vc[i], vc[j], off = turn(ac[i], ac[j], vc[i], vc[j], off, dot, comb)
+            return tuple(ac), tuple(vc), off, n + 1
+
+        columns = lambda m: tuple(tuple(m[k, c] for k in range(p)) for c in range(p))  # noqa: E731
+        init = (columns(r), columns(eye), inf, jnp.asarray(0))
+        ac, vc, _, _ = jax.lax.while_loop(unfinished, sweep_entries, init)
+        a, v = (jnp.stack([jnp.stack(col) for col in cols], axis=1) for cols in (ac, vc))
+    else:
+
+        def sweep(state):
+            def rotate(k, inner):
+                a, v, off = inner
+                i, j = jnp.asarray(ii)[k], jnp.asarray(jj)[k]
+                ai, aj, vi, vj, off = turn(
+                    a[:, i], a[:, j], v[:, i], v[:, j], off, lambda x, y: jnp.sum(x * y), _comb
+                )
+                return a.at[:, i].set(ai).at[:, j].set(aj), v.at[:, i].set(vi).at[:, j].set(vj), off
+
+            a, v, _, n = state
+            return *jax.lax.fori_loop(0, ii.size, rotate, (a, v, zero)), n + 1
+
+        a, v, _, _ = jax.lax.while_loop(unfinished, sweep, (r, eye, inf, jnp.asarray(0)))
     s = jnp.sqrt(jnp.sum(a * a, axis=0))
     order = jnp.argsort(-s)
     return s[order], v[:, order].T
 
 
+def _comb(a: jax.Array, x: jax.Array, b: jax.Array, y: jax.Array) -> jax.Array:
+    return a * x + b * y
+
+
 def thin_svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
     """``(s, vt)`` of a tall ``a`` (M, P), M >= P: :func:`jacobi_svd` of :func:`householder_r`."""
     return jacobi_svd(householder_r(a))
+
+
+def gram(a: jax.Array, weights: jax.Array | None = None) -> jax.Array:
+    """``a^T diag(weights) a`` (P, P) of ``a`` (M, P): the ``P (P + 1) / 2`` sums over the rows as
+    one variadic reduction (under ``vmap`` a single loop over the batch's rows, into which XLA fuses
+    the products; a batch of small matrix products runs several times slower on CPU)."""
+    p = a.shape[-1]
+    b = a if weights is None else a * weights[:, None]
+    pairs = [(i, k) for i in range(p) for k in range(i, p)]
+    terms = tuple(b[:, i] * a[:, k] for i, k in pairs)
+    zeros = tuple(jnp.zeros((), a.dtype) for _ in terms)
+    sums = jax.lax.reduce(terms, zeros, lambda x, y: tuple(u + v for u, v in zip(x, y, strict=True)), (0,))
+    entries: list[list[jax.Array]] = [[jnp.zeros((), a.dtype)] * p for _ in range(p)]
+    for (i, k), v in zip(pairs, sums, strict=True):
+        entries[i][k] = entries[k][i] = v
+    return jnp.stack([jnp.stack(row) for row in entries])
+
+
+def cholesky_upper(g: jax.Array) -> jax.Array:
+    """The upper-triangular ``r`` (P, P) with ``g = r^T r`` for a symmetric positive semi-definite
+    ``g``: the Cholesky factorisation (Golub & Van Loan 2013, Algorithm 4.2.1), unrolled over the
+    static P (under ``vmap`` each operation is one vector operation over the batch).
+
+    A pivot at most :data:`PIVOT_EPS` rounding units of the largest diagonal entry (a zero column
+    of the matrix ``g`` is the Gram of, or one dependent on the columns before it) gives a zero row
+    of ``r`` instead of a square root of round-off or of a negative number: ``r`` then has a zero
+    singular value, which :func:`jacobi_svd` sorts last.
+    """
+    p = g.shape[-1]
+    top = jnp.max(jnp.diagonal(g))
+    tiny = PIVOT_EPS * jnp.finfo(g.dtype).eps * jnp.where(top > 0, top, 1.0)
+    zero = jnp.zeros((), g.dtype)
+    r: list[list[jax.Array]] = [[zero] * p for _ in range(p)]
+    for k in range(p):
+        s = g[k, k] - sum((r[i][k] ** 2 for i in range(k)), start=zero)
+        ok = s > tiny
+        d = jnp.sqrt(jnp.where(ok, s, 1.0))
+        r[k][k] = jnp.where(ok, d, 0.0)
+        for j in range(k + 1, p):
+            t = g[k, j] - sum((r[i][k] * r[i][j] for i in range(k)), start=zero)
+            r[k][j] = jnp.where(ok, t / d, 0.0)
+    return jnp.stack([jnp.stack(row) for row in r])
+
+
+def upper_inverse(r: jax.Array) -> jax.Array:
+    """The inverse of an upper-triangular ``r`` (P, P) by back substitution, unrolled over P, with
+    the zero rows of :func:`cholesky_upper` (a zero pivot) mapped to zero rows and columns: the
+    inverse of the block of the non-zero pivots, the others left out."""
+    p = r.shape[-1]
+    zero = jnp.zeros((), r.dtype)
+    ok = [r[k, k] != 0 for k in range(p)]
+    inv_d = [jnp.where(ok[k], 1.0 / jnp.where(ok[k], r[k, k], 1.0), 0.0) for k in range(p)]
+    w: list[list[jax.Array]] = [[zero] * p for _ in range(p)]
+    for j in range(p):
+        w[j][j] = inv_d[j]
+        for i in reversed(range(j)):  # row i of r times column j of w is 0
+            t = sum((r[i, k] * w[k][j] for k in range(i + 1, j + 1)), start=zero)
+            w[i][j] = -t * inv_d[i]
+    return jnp.stack([jnp.stack(row) for row in w])
+
+
+def cholesky_qr2(a: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(q, r)`` with ``a = q r`` for ``a`` (M, P) by CholeskyQR2 (module docstring): R1 of the
+    Gram of ``a``, then R2 of the Gram of ``Q1 = a R1^-1``; ``r = R2 R1`` (P, P) and
+    ``q = Q1 R2^-1`` (M, P), orthonormal to working precision where ``cond(a)^2 eps`` is well below
+    1. A zero or dependent column gives a zero row of R1 (:func:`cholesky_upper`) and zero columns
+    of ``Q1`` and ``q`` (:func:`upper_inverse`), so ``r`` keeps that zero row."""
+
+    def times_upper(x, r):  # x R^-1 column by column, written out: fused into the reductions
+        w = upper_inverse(r)
+        return jnp.stack([sum(x[:, i] * w[i, j] for i in range(j + 1)) for j in range(p)], axis=1)
+
+    p = a.shape[-1]
+    r1 = cholesky_upper(gram(a))
+    q1 = times_upper(a, r1)
+    r2 = cholesky_upper(gram(q1))
+    return times_upper(q1, r2), r2 @ r1
+
+
+def gram_svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(s, vt)`` of ``a`` (M, P): :func:`jacobi_svd` of the R of :func:`cholesky_qr2`. Backward
+    stable where ``cond(a)^2 eps`` is well below 1 (module docstring), which the caller checks on
+    the condition number ``s[0] / s[-1]`` it gets."""
+    return jacobi_svd(cholesky_qr2(a)[1])
