@@ -132,3 +132,18 @@ def test_gram_is_the_weighted_matrix_product():
     np.testing.assert_allclose(
         np.asarray(gram(jnp.asarray(a), jnp.asarray(w))), a.T @ (w[:, None] * a), rtol=1e-13
     )
+
+
+@pytest.mark.parametrize("p", [2, 4, 8, 9])
+def test_jacobi_sweeps_written_out_give_the_loops_singular_triplets(p):
+    """``jacobi_svd(unrolled=True)`` (the batch answers' program) against the loop over the pairs
+    (the engine's) and against LAPACK; at P above UNROLLED_PAIRS_P it is the loop itself."""
+    rng = np.random.default_rng(p)
+    r = np.linalg.qr(rng.normal(size=(3 * p, p)) * np.logspace(-2, 2, p), mode="r")
+    s_loop, vt_loop = (np.asarray(x) for x in jax.jit(jacobi_svd)(jnp.asarray(r)))
+    s_un, vt_un = (np.asarray(x) for x in jax.jit(lambda m: jacobi_svd(m, unrolled=True))(jnp.asarray(r)))
+    s_ref = np.linalg.svd(r, compute_uv=False)
+    for s in (s_loop, s_un):
+        np.testing.assert_allclose(s, s_ref, rtol=1e-12)
+    # the same right vectors up to their signs
+    np.testing.assert_allclose(np.abs(np.sum(vt_un * vt_loop, axis=1)), 1.0, rtol=1e-10)

@@ -167,7 +167,7 @@ def gauss_newton_stats(
     leverages = None
     if gram:  # Jn^T Jn is P x P whatever the rows: no padding needed
         q, r_factor = cholesky_qr2(jn)
-        sv, vt = jacobi_svd(r_factor)
+        sv, vt = jacobi_svd(r_factor, unrolled=True)
         # the squared row norms of the orthonormal Q: the leverages to the rounding unit (those of
         # U = Jn V S^-1 lose digits to cancellation where a leverage is near 1)
         leverages = jnp.sum(q * q, axis=1)

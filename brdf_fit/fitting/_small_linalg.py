@@ -101,7 +101,7 @@ def _pairs(p: int) -> tuple[np.ndarray, np.ndarray]:
     return ij[:, 0], ij[:, 1]
 
 
-def jacobi_svd(r: jax.Array) -> tuple[jax.Array, jax.Array]:
+def jacobi_svd(r: jax.Array, unrolled: bool = False) -> tuple[jax.Array, jax.Array]:
     """``(s, vt)`` of a square ``r`` (P, P): singular values in descending order and the right
     singular vectors as rows, ``r = U diag(s) vt``.
 
@@ -109,6 +109,11 @@ def jacobi_svd(r: jax.Array) -> tuple[jax.Array, jax.Array]:
     sweeps stop when every pair is orthogonal to ``eps sqrt(|r_i|^2 |r_j|^2)`` or after
     :data:`MAX_SWEEPS`. The singular values are then the column norms, V the product of the
     rotations. Zero columns stay zero (singular value 0, sorted last).
+
+    ``unrolled`` (for P up to :data:`UNROLLED_PAIRS_P`): each sweep written out entry by entry,
+    the faster program under ``vmap`` over many small matrices (the batch solver's answers), but
+    a larger one: inside the engine's program for one table it added 5-9 s to its compilation
+    (measured on a Cornell RGB table, P = 8), so that program keeps the loop over the pairs.
     """
     p = r.shape[-1]
     if p == 1:
@@ -138,7 +143,7 @@ def jacobi_svd(r: jax.Array) -> tuple[jax.Array, jax.Array]:
         return (state[-2] > eps) & (state[-1] < MAX_SWEEPS)
 
     zero, inf, eye = jnp.zeros((), r.dtype), jnp.asarray(jnp.inf, r.dtype), jnp.eye(p, dtype=r.dtype)
-    if p <= UNROLLED_PAIRS_P:
+    if unrolled and p <= UNROLLED_PAIRS_P:
         # Entry by entry, the pairs at static indices: every entry a scalar, so that under vmap
         # over many small matrices each operation is one vector operation over the batch (on the
         # (P, P) arrays, the rotations' short reductions and updates at dynamic indices ran
@@ -270,4 +275,4 @@ def gram_svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
     """``(s, vt)`` of ``a`` (M, P): :func:`jacobi_svd` of the R of :func:`cholesky_qr2`. Backward
     stable where ``cond(a)^2 eps`` is well below 1 (module docstring), which the caller checks on
     the condition number ``s[0] / s[-1]`` it gets."""
-    return jacobi_svd(cholesky_qr2(a)[1])
+    return jacobi_svd(cholesky_qr2(a)[1], unrolled=True)
