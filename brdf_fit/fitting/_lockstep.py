@@ -28,7 +28,9 @@ start on the init grid (for all tables in matrix products,
 :func:`brdf_fit.fitting._starts.grid_scan_shared`), the best of the starts (and, for the few
 tables whose starts all failed or whose n ran onto the F = 1 plateau past the grid, the next
 :data:`RETRY_STARTS` grid points), the active set of ``kd, ks >= 0`` re-solved for the tables
-whose bounds changed, and the answer with its covariance (:func:`brdf_fit.fitting._engine.answer`).
+whose bounds changed, and the answer with its covariance (:func:`brdf_fit.fitting._engine.answer`;
+for few parameters by CholeskyQR2 from the Gram matrix, and by the QR for the tables too
+ill-conditioned for it: :func:`_answers`).
 
 References
 ----------
