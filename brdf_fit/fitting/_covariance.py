@@ -40,7 +40,7 @@ References
 - Golub, G. H. & Van Loan, C. F. 2013. *Matrix Computations*, 4th ed.: the QR (sec. 5.2), the
   SVD through it (sec. 5.4.5), the Cholesky factorisation (sec. 4.2) of the Gram route.
 - Higham, N. J. 2002. *Accuracy and Stability of Numerical Algorithms*, 2nd ed., SIAM, ch. 10
-  (Cholesky) and sec. 20.4 (the normal equations square the condition number).
+  (Cholesky) and ch. 20 (the normal equations square the condition number).
 - Yamamoto, Y., Nakatsukasa, Y., Yanagisawa, Y. & Fukaya, T. 2015. "Roundoff error analysis of
   the CholeskyQR2 algorithm". Electronic Transactions on Numerical Analysis 44, 306-326.
 """
@@ -137,7 +137,7 @@ def gauss_newton_stats(
     Cholesky factorisations, then the Jacobi SVD of R; ``lapack`` is then not used), the leverages
     from its orthonormal Q and the HC3 meat as fused sums: a fraction of the QR's time for a batch
     of many small tables under ``vmap``. Forming the Gram squares the condition number (Higham
-    2002, "Accuracy and Stability of Numerical Algorithms", sec. 20.4), which the second pass of
+    2002, "Accuracy and Stability of Numerical Algorithms", ch. 20), which the second pass of
     CholeskyQR2 repairs only while ``cond^2 eps`` is well below 1 (Yamamoto et al. 2015, ETNA 44):
     the caller computes the tables that :func:`gram_untrusted` names (a condition number above
     :data:`GRAM_CONDITION` or not finite) again without it (the batch solver,
