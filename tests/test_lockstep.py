@@ -16,7 +16,14 @@ import brdf_fit as bf
 from brdf_fit.fitting import _batch, _lockstep
 from brdf_fit.fitting._lm import normal_equations
 from brdf_fit.fitting._problem import ModelSpec, ProblemData, geometry_terms
-from brdf_fit.fitting._starts import _local_minima, grid_scan, grid_scan_shared, select_starts_jax
+from brdf_fit.fitting._starts import (
+    _local_minima,
+    distinct_grid,
+    grid_cost_shared,
+    grid_scan,
+    grid_starts_shared,
+    select_starts_jax,
+)
 from data_loaders import synthetic
 
 jax = pytest.importorskip("jax")
@@ -83,14 +90,26 @@ def test_select_starts_jax_is_the_sort_by_minimum_cost_and_position():
             cost = np.round(cost * 5) / 5  # many ties
         if t % 7 == 0:
             cost[rng.random((34, 9)) < 0.2] = np.inf
+        if t % 5 == 1:  # signs (a cost near 0 can round below it) and magnitudes far apart
+            cost = (cost - 0.5) * 10.0 ** rng.uniform(-300, 300, cost.shape)
         flat = cost.reshape(-1)
         order = np.lexsort((np.arange(flat.size), flat, ~_local_minima(cost, np).reshape(-1)))
         for k in (1, 3, 5):
             np.testing.assert_array_equal(np.asarray(select_starts_jax(jnp.asarray(cost), k)), order[:k])
+        if t % 3 == 0 and t % 5 != 1:  # float32 (its keys tie costs within 2.4e-4: these are 0.2 apart)
+            np.testing.assert_array_equal(
+                np.asarray(select_starts_jax(jnp.asarray(cost, jnp.float32), 5)), order[:5]
+            )
+    # a negative cost that is not a local minimum after a huge one that is
+    cost = np.linspace(1e299, 1e300, 34 * 9).reshape(34, 9)
+    cost[0, 0], cost[0, 1], cost[20, 5] = -2.0, -1.0, 1e298
+    np.testing.assert_array_equal(np.asarray(select_starts_jax(jnp.asarray(cost), 3)), [0, 20 * 9 + 5, 1])
 
 
 @pytest.mark.parametrize("loss", ["log", "l2"])
-def test_grid_scan_shared_equals_the_grid_scan_of_each_table(texels, loss):
+def test_the_shared_grid_equals_the_grid_scan_of_each_table(texels, loss):
+    """The batch's grid-major score and starts against grid_scan, distinct_grid and
+    select_starts_jax of each table alone (held n: its repeated columns are left out)."""
     wi, wo, values = texels
     spec = ModelSpec(1, "exact", False, loss)
     geom = geometry_terms(jnp.asarray(wi), jnp.asarray(wo))
@@ -101,14 +120,30 @@ def test_grid_scan_shared_equals_the_grid_scan_of_each_table(texels, loss):
         jnp.ones_like(y) if loss == "l2" else geom.cos_i[None, :, None] / (1 + y * geom.cos_i[None, :, None])
     )
     # jitted, as the fits run them (one compilation each instead of one per operation)
-    cost, theta = jax.jit(grid_scan_shared, static_argnums=0)(spec, geom, y, w_lin, free, fixed, mg, ng)
+    args = (spec, geom, y, w_lin, free, fixed, mg, ng)
+    cost, _ = jax.jit(grid_cost_shared, static_argnums=0)(*args)
+    theta0, real = jax.jit(grid_starts_shared, static_argnums=(0, 8))(*args, 3)
     per_table = jax.jit(grid_scan, static_argnums=0)
     for b in range(4):
         data = ProblemData(geom=geom, y=y[b], sqrt_w=jnp.ones_like(y[b]), free=free, theta_fixed=fixed)
         c0, t0 = per_table(spec, data, w_lin[b], mg, ng)
-        np.testing.assert_allclose(cost[b], c0, rtol=1e-10)
-        np.testing.assert_allclose(theta[b], t0, rtol=1e-9, atol=1e-14)
-        assert np.all(theta[b][..., 1] == 1.7)  # the held n in every column
+        np.testing.assert_allclose(cost[..., b], c0, rtol=1e-10)
+        # the batch's own score picks (a plateau of scores equal but for rounding, where a lobe
+        # sees no sample, has no order that two summation orders agree on)
+        idx = select_starts_jax(distinct_grid(cost[..., b], free, ng), 3)
+        np.testing.assert_allclose(theta0[b], np.asarray(t0).reshape(-1, 4)[idx], rtol=1e-9, atol=1e-14)
+        assert np.all(theta0[b][:, 1] == 1.7)  # the held n
+        assert np.all(real[b])
+
+
+def test_select_starts_jax_with_tables_last_is_the_selection_of_each():
+    rng = np.random.default_rng(1)
+    cost = np.round(rng.random((34, 9, 6)) * 4) / 4
+    cost[rng.random(cost.shape) < 0.1] = np.inf
+    idx = np.asarray(select_starts_jax(jnp.asarray(cost), 4))
+    assert idx.shape == (4, 6)
+    for b in range(6):
+        np.testing.assert_array_equal(idx[:, b], np.asarray(select_starts_jax(jnp.asarray(cost[..., b]), 4)))
 
 
 @pytest.fixture(scope="module")

@@ -45,7 +45,7 @@ from brdf_fit.fitting._losses import linear_weights, log_residuals
 from brdf_fit.fitting._parameters import N_LOWER, to_constrained, to_unconstrained
 from brdf_fit.fitting._problem import ModelSpec, ProblemData, geometry_terms, linear_basis, residuals_theta
 from brdf_fit.fitting._solvers import MAX_STEPS, NONFINITE, SUCCESS, make_optx_solver, optx_solve_one
-from brdf_fit.fitting._starts import grid_scan, select_starts_jax
+from brdf_fit.fitting._starts import distinct_grid, grid_scan, select_starts_jax
 from brdf_fit.physics import BECKMANN_REACH, beckmann_exponent
 
 __all__ = [
@@ -406,24 +406,6 @@ def _solve_from(solve, base: ProblemData, theta: jax.Array, free: jax.Array, low
     return to_constrained(u, free, fixed, xp=jnp, lower=lower), code, steps, cost
 
 
-def _distinct_grid(cost: jax.Array, free: jax.Array, n_grid: jax.Array | None = None) -> jax.Array:
-    """The grid score with the rows (held m) or columns (held n) that repeat the first left out.
-
-    For a conductor's (n, k) columns (``n_grid`` of shape (Nn, 2)) a column repeats an earlier
-    one when its free entries are equal to that one's (a held entry is the same in every column)."""
-    nm, nn = cost.shape
-    if n_grid is not None and n_grid.ndim == 2:
-        nk_free = free[jnp.array([1, free.shape[0] - 1])]
-        eff = jnp.where(nk_free, n_grid, 0.0)
-        same = jnp.all(eff[:, None, :] == eff[None, :, :], axis=-1)  # (Nn, Nn)
-        earlier = jnp.arange(nn)[None, :] < jnp.arange(nn)[:, None]
-        columns = jnp.any(same & earlier, axis=1)
-    else:
-        columns = ~free[1] & (jnp.arange(nn) > 0)
-    repeat = (~free[0] & (jnp.arange(nm) > 0))[:, None] | columns[None, :]
-    return jnp.where(repeat, jnp.inf, cost)
-
-
 #: Costs of two starts' answers within this relative difference are a tie (the solvers agree on
 #: a final cost to about 1e-9 of it): the earlier start, the better grid point, is kept.
 COST_TIE = 1e-10
@@ -480,7 +462,7 @@ def starts(
     if cfg.grid:
         w_lin = linear_weights(spec.loss, base_starts.y, base_starts.geom.cos_i) * base_starts.sqrt_w
         grid_cost, grid_theta = grid_scan(spec, base_starts, w_lin, m_grid, n_grid)
-        grid_cost = _distinct_grid(grid_cost, free_user, n_grid)
+        grid_cost = distinct_grid(grid_cost, free_user, n_grid)
         idx = select_starts_jax(grid_cost, cfg.k_starts)
         theta0 = grid_theta.reshape(-1, p)[idx]
         real = jnp.isfinite(grid_cost.reshape(-1)[idx])

@@ -25,7 +25,7 @@ the others unchanged (``tests/test_lockstep.py``).
 
 The pipeline around the solve is :mod:`brdf_fit.fitting._engine`'s, step for step: the automatic
 start on the init grid (for all tables in matrix products,
-:func:`brdf_fit.fitting._starts.grid_scan_shared`), the best of the starts (and, for the few
+:func:`brdf_fit.fitting._starts.grid_starts_shared`), the best of the starts (and, for the few
 tables whose starts all failed or whose n ran onto the F = 1 plateau past the grid, the next
 :data:`RETRY_STARTS` grid points), the active set of ``kd, ks >= 0`` re-solved for the tables
 whose bounds changed, and the answer with its covariance (:func:`brdf_fit.fitting._engine.answer`;
@@ -62,7 +62,7 @@ from brdf_fit.fitting._losses import linear_weights
 from brdf_fit.fitting._parameters import to_constrained, to_unconstrained
 from brdf_fit.fitting._problem import Geometry, ModelSpec, ProblemData, geometry_terms, theta_of
 from brdf_fit.fitting._solvers import FAILED, NONFINITE, _result_code
-from brdf_fit.fitting._starts import N_LIMIT_COLUMN, grid_scan_shared, select_starts_jax
+from brdf_fit.fitting._starts import N_LIMIT_COLUMN, grid_starts_shared
 
 __all__ = ["SEGMENT_STEPS", "batched_normal_equations", "fit_tables", "solve_rows"]
 
@@ -556,14 +556,7 @@ def _grid_program(spec: ModelSpec, k_starts: int, shared_weights: bool):
         if shared_weights:
             sqrt_w = sqrt_w[:1]
         w_lin = linear_weights(spec.loss, y[: sqrt_w.shape[0]], geom.cos_i[None, :]) * sqrt_w
-        cost, theta = grid_scan_shared(spec, _geometry_of(geom), y, w_lin, free, fixed, m_grid, n_grid)
-        cost = jax.vmap(lambda cst: engine._distinct_grid(cst, free, n_grid))(cost)
-        idx = jax.vmap(lambda cst: select_starts_jax(cst, k_starts))(cost)
-        p = theta.shape[-1]
-        flat_theta = theta.reshape(theta.shape[0], -1, p)
-        theta0 = jnp.take_along_axis(flat_theta, idx[..., None], axis=1)
-        real = jnp.isfinite(jnp.take_along_axis(cost.reshape(cost.shape[0], -1), idx, axis=1))
-        return theta0, real
+        return grid_starts_shared(spec, _geometry_of(geom), y, w_lin, free, fixed, m_grid, n_grid, k_starts)
 
     return _cached("lockstep-grid", f"{_spec_key(spec)}|{k_starts}|{shared_weights}", run)
 

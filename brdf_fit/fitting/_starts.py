@@ -50,8 +50,10 @@ __all__ = [
     "DIELECTRIC_N_VALUES",
     "N_LIMIT_COLUMN",
     "default_n_grid",
+    "distinct_grid",
+    "grid_cost_shared",
     "grid_scan",
-    "grid_scan_shared",
+    "grid_starts_shared",
     "nnls2",
     "select_starts",
     "select_starts_jax",
@@ -102,32 +104,40 @@ def nnls2_from_sums(
     Returns ``(kd, ks, q)`` with ``q`` the objective without its constant ``sum w^2 y^2``.
     """
     tiny = jnp.finfo(jnp.result_type(s_aa)).tiny
-
-    def q(kd, ks):
-        return -2 * (kd * s_ay + ks * s_by) + kd * kd * s_aa + 2 * kd * ks * s_ab + ks * ks * s_bb
-
     kd_hold = jnp.where(kd_free, 0.0, kd0)
     ks_hold = jnp.where(ks_free, 0.0, ks0)
+    # The corner, both held: q(kd_hold, ks_hold), always a candidate.
+    q_hold = kd_hold * (kd_hold * s_aa + 2 * ks_hold * s_ab - 2 * s_ay)
+    q_hold = q_hold + ks_hold * (ks_hold * s_bb - 2 * s_by)
     # Both free: the 2x2 normal equations; det > 0 unless a and b are parallel on the data.
     det = s_aa * s_bb - s_ab * s_ab
     det_ok = det > 1e-12 * s_aa * s_bb + tiny
-    det_safe = jnp.where(det_ok, det, 1.0)
-    kd_a = (s_ay * s_bb - s_by * s_ab) / det_safe
-    ks_a = (s_by * s_aa - s_ay * s_ab) / det_safe
+    inv_det = 1.0 / jnp.where(det_ok, det, 1.0)
+    kd_a = (s_ay * s_bb - s_by * s_ab) * inv_det
+    ks_a = (s_by * s_aa - s_ay * s_ab) * inv_det
     ok_a = kd_free & ks_free & det_ok & (kd_a >= 0) & (ks_a >= 0)
-    # Faces: one of them held (at 0 or at the user's value), the other clipped at 0.
-    kd_b = jnp.maximum((s_ay - ks_hold * s_ab) / jnp.maximum(s_aa, tiny), 0.0)
-    ks_c = jnp.maximum((s_by - kd_hold * s_ab) / jnp.maximum(s_bb, tiny), 0.0)
-    cands = [
-        (jnp.where(ok_a, kd_a, 0.0), jnp.where(ok_a, ks_a, 0.0), ok_a),
-        (kd_b, jnp.broadcast_to(ks_hold, kd_b.shape), jnp.broadcast_to(kd_free, kd_b.shape)),
-        (jnp.broadcast_to(kd_hold, ks_c.shape), ks_c, jnp.broadcast_to(ks_free, ks_c.shape)),
-    ]
+    # At a stationary point x = A^-1 s of q(x) = x.A x - 2 s.x the objective is -s.x: the
+    # objective of each candidate costs a few operations instead of a quadratic form (the grid
+    # evaluates it at every point of every table, the solutions only at the chosen few).
+    q_a = -(kd_a * s_ay + ks_a * s_by)
+    # Faces: one of them held (at 0 or at the user's value), the other the 1-D optimum clipped at 0,
+    # where q = -kd r + q(0, ks_hold) (r the face's right-hand side) both at the optimum and at 0.
+    r_b = s_ay - ks_hold * s_ab
+    kd_b = jnp.maximum(r_b / jnp.maximum(s_aa, tiny), 0.0)
+    q_b = ks_hold * (ks_hold * s_bb - 2 * s_by) - kd_b * r_b
+    r_c = s_by - kd_hold * s_ab
+    ks_c = jnp.maximum(r_c / jnp.maximum(s_bb, tiny), 0.0)
+    q_c = kd_hold * (kd_hold * s_aa - 2 * s_ay) - ks_c * r_c
     best_kd = jnp.broadcast_to(kd_hold, kd_a.shape)
     best_ks = jnp.broadcast_to(ks_hold, kd_a.shape)
-    best_q = q(best_kd, best_ks)
-    for kd_c, ks_cand, ok in cands:
-        qc = jnp.where(ok, q(kd_c, ks_cand), jnp.inf)
+    best_q = jnp.broadcast_to(q_hold, kd_a.shape)
+    cands = [
+        (kd_a, ks_a, q_a, ok_a),
+        (kd_b, ks_hold, q_b, kd_free),
+        (kd_hold, ks_c, q_c, ks_free),
+    ]
+    for kd_c, ks_cand, q_cand, ok in cands:
+        qc = jnp.where(ok, q_cand, jnp.inf)
         better = qc < best_q
         best_kd = jnp.where(better, kd_c, best_kd)
         best_ks = jnp.where(better, ks_cand, best_ks)
@@ -194,7 +204,7 @@ def grid_scan(
     return _grid_points(spec, sums, data.free, data.theta_fixed, m_grid, n_grid)
 
 
-def grid_scan_shared(
+def grid_starts_shared(
     spec: ModelSpec,
     geom: Geometry,
     y: jax.Array,
@@ -203,29 +213,73 @@ def grid_scan_shared(
     theta_fixed: jax.Array,
     m_grid: jax.Array,
     n_grid: jax.Array,
+    k: int,
 ) -> tuple[jax.Array, jax.Array]:
-    """:func:`grid_scan` of B tables at one geometry: ``cost (B, Nm, Nn), theta (B, Nm, Nn, P)``.
+    """The ``k`` starts of each of B tables at one geometry: ``theta0 (B, k, P), real (B, k)``.
 
-    ``y`` is (B, N, C), ``w_lin`` (B, N, C), or (1, N, C) when every table has the same weights
-    (the ``l2`` and ``cosine_l2`` losses of tables of equal weights): the sums that do not involve
-    ``y`` are then computed once. The held parameters ``free, theta_fixed`` (P,) are the batch's.
+    What :func:`grid_scan`, :func:`distinct_grid` and :func:`select_starts_jax` give each table
+    (``real``: the grid point's score is finite), computed for all tables at once. ``y`` is
+    (B, N, C), ``w_lin`` (B, N, C), or (1, N, C) when every table has the same weights (the ``l2``
+    and ``cosine_l2`` losses of tables of equal weights): the sums that do not involve ``y`` are
+    then computed once. The held parameters ``free, theta_fixed`` (P,) are the batch's.
+
     The factors of the grid (F per n, D per m, the geometry per sample) are the same for every
     table, so each weighted sum over the samples is one matrix product of the (Nm Nn, N) grid
     factors with the (N, B C) weighted data: a GEMM, where :func:`grid_scan` under ``vmap``
     would make B small products (measured: 1.5 s for 16,384 tables of 64 samples against tens of
-    milliseconds). The same sums as :func:`grid_scan`, up to the order of summation.
+    milliseconds). The grid is laid out grid-major, tables last, so that the selection's
+    reductions over the grid are elementwise operations across the tables; only the score is
+    evaluated at every point, kd and ks only at the chosen ones.
     """
-    m_grid, n_grid, f_n, a_n, d_m = _grid_axes(spec, geom, free, theta_fixed, m_grid, n_grid)
+    cost, sums = grid_cost_shared(spec, geom, y, w_lin, free, theta_fixed, m_grid, n_grid)
+    nm, nn, b = cost.shape
+    c = spec.n_channels
+    cost = cost + distinct_grid(jnp.zeros((nm, nn)), free, n_grid)[:, :, None]
+    idx = select_starts_jax(cost, k)  # (k, B)
+    real = jnp.isfinite(jnp.take_along_axis(cost.reshape(nm * nn, b), idx, axis=0))
+
+    def at_picks(v):  # (.., .., C, B or 1) -> (k, C, B)
+        v = jnp.broadcast_to(v, (nm, nn, c, b)).reshape(nm * nn, c, b)
+        return jnp.take_along_axis(v, idx[:, None, :], axis=0)
+
+    held = [v[:, None] for v in _held_kd_ks(spec, free, theta_fixed)]  # (C, 1): tables last
+    kd, ks, _ = nnls2_from_sums(*(at_picks(v) for v in sums[:5]), *held)  # (k, C, B)
+    m_grid, n_grid = _held_axes(spec, free, theta_fixed, m_grid, n_grid)
+    m0 = m_grid[idx // nn][:, None, :]  # (k, 1, B)
+    n0 = n_grid[idx % nn]  # (k, B) or, for a conductor, (k, B, 2)
+    if spec.conductor:
+        parts = [m0, jnp.moveaxis(n0[..., :1], -1, 1), kd, ks, jnp.moveaxis(n0[..., 1:], -1, 1)]
+    else:
+        parts = [m0, n0[:, None, :], kd, ks]
+    theta0 = jnp.concatenate(parts, axis=1)  # (k, P, B)
+    return jnp.transpose(theta0, (2, 0, 1)), real.T
+
+
+def grid_cost_shared(
+    spec: ModelSpec,
+    geom: Geometry,
+    y: jax.Array,
+    w_lin: jax.Array,
+    free: jax.Array,
+    theta_fixed: jax.Array,
+    m_grid: jax.Array,
+    n_grid: jax.Array,
+) -> tuple[jax.Array, tuple[jax.Array, ...]]:
+    """:func:`grid_scan`'s score of B tables, grid-major: ``cost (Nm, Nn, B)``, and the weighted
+    sums ``(s_aa, s_ab, s_bb, s_ay, s_by, s_yy)`` it comes from, each broadcasting to
+    (Nm, Nn, C, B) (see :func:`grid_starts_shared` for the arguments). The same sums as
+    :func:`grid_scan`, up to the order of summation."""
+    _, _, f_n, a_n, d_m = _grid_axes(spec, geom, free, theta_fixed, m_grid, n_grid)
     nm, nn = d_m.shape[0], f_n.shape[0]
     w2 = w_lin * w_lin  # (B, N, C)
     g = geom.g_factor[None, :, None]
 
-    def per_n(k, v):  # (Nn, N) @ (N, B C) -> (B, 1, Nn, C)
-        return jnp.einsum("ni,bic->bnc", k, v)[:, None]
+    def per_n(k, v):  # (Nn, N) @ (N, C B) -> (1, Nn, C, B)
+        return jnp.einsum("ni,bic->ncb", k, v)[None]
 
-    def per_mn(k_n, k_m, v):  # (Nm Nn, N) @ (N, B C) -> (B, Nm, Nn, C)
+    def per_mn(k_n, k_m, v):  # (Nm Nn, N) @ (N, C B) -> (Nm, Nn, C, B)
         k = (k_m[:, None, :] * k_n[None, :, :]).reshape(nm * nn, -1)
-        return jnp.einsum("ki,bic->bkc", k, v).reshape(v.shape[0], nm, nn, v.shape[-1])
+        return jnp.einsum("ki,bic->kcb", k, v).reshape(nm, nn, v.shape[-1], v.shape[0])
 
     sums = (
         per_n(a_n * a_n, w2),
@@ -233,22 +287,60 @@ def grid_scan_shared(
         per_mn(f_n * f_n, d_m * d_m, w2 * g * g),
         per_n(a_n, w2 * y),
         per_mn(f_n, d_m, w2 * g * y),
-        jnp.sum(w2 * y * y, axis=1)[:, None, None, :],
+        jnp.sum(w2 * y * y, axis=1).T[None, None],
     )
-    return _grid_points(spec, sums, free, theta_fixed, m_grid, n_grid)
+    held = [v[:, None] for v in _held_kd_ks(spec, free, theta_fixed)]  # (C, 1): tables last
+    _, _, q = nnls2_from_sums(*sums[:5], *held)
+    cost = 0.5 * jnp.sum(q + sums[5], axis=2)  # (Nm, Nn, B)
+    return jnp.where(jnp.isfinite(cost), cost, jnp.inf), sums
 
 
-def _grid_axes(spec: ModelSpec, geom: Geometry, free, theta_fixed, m_grid, n_grid):
-    """The grid's axes with held m or n (or k) in place, and its factors at the samples:
-    ``(m_grid, n_grid, F (Nn, N), diffuse basis (Nn, N), D (Nm, N))``."""
+def distinct_grid(cost: jax.Array, free: jax.Array, n_grid: jax.Array | None = None) -> jax.Array:
+    """The grid score with the rows (held m) or columns (held n) that repeat the first left out
+    (set to inf): held, they would make starts that are the same point.
+
+    For a conductor's (n, k) columns (``n_grid`` of shape (Nn, 2)) a column repeats an earlier
+    one when its free entries are equal to that one's (a held entry is the same in every column)."""
+    nm, nn = cost.shape
+    if n_grid is not None and n_grid.ndim == 2:
+        nk_free = free[jnp.array([1, free.shape[0] - 1])]
+        eff = jnp.where(nk_free, n_grid, 0.0)
+        same = jnp.all(eff[:, None, :] == eff[None, :, :], axis=-1)  # (Nn, Nn)
+        earlier = jnp.arange(nn)[None, :] < jnp.arange(nn)[:, None]
+        columns = jnp.any(same & earlier, axis=1)
+    else:
+        columns = ~free[1] & (jnp.arange(nn) > 0)
+    repeat = (~free[0] & (jnp.arange(nm) > 0))[:, None] | columns[None, :]
+    return jnp.where(repeat, jnp.inf, cost)
+
+
+def _held_kd_ks(spec: ModelSpec, free, theta_fixed):
+    """``(kd_free, ks_free, kd0, ks0)``, each (C,): which of the linear parameters the grid solves
+    for, and the values of those held."""
+    c = spec.n_channels
+    ks = slice(2 + c, 2 + 2 * c)
+    return free[2 : 2 + c], free[ks], theta_fixed[2 : 2 + c], theta_fixed[ks]
+
+
+def _held_axes(spec: ModelSpec, free, theta_fixed, m_grid, n_grid):
+    """The grid's axes with held m or n (or k) in place of the grid values."""
     c = spec.n_channels
     m_grid = jnp.where(free[0], m_grid, theta_fixed[0])
     if spec.conductor:
         nk = jnp.array([1, 2 + 2 * c])
         n_grid = jnp.where(free[nk], n_grid, theta_fixed[nk])  # (Nn, 2)
-        f_n = jax.vmap(lambda v: spec.fresnel_term(v[0], geom.o_dot_h, v[1]))(n_grid)  # (Nn, N)
     else:
         n_grid = jnp.where(free[1], n_grid, theta_fixed[1])
+    return m_grid, n_grid
+
+
+def _grid_axes(spec: ModelSpec, geom: Geometry, free, theta_fixed, m_grid, n_grid):
+    """The grid's axes with held m or n (or k) in place, and its factors at the samples:
+    ``(m_grid, n_grid, F (Nn, N), diffuse basis (Nn, N), D (Nm, N))``."""
+    m_grid, n_grid = _held_axes(spec, free, theta_fixed, m_grid, n_grid)
+    if spec.conductor:
+        f_n = jax.vmap(lambda v: spec.fresnel_term(v[0], geom.o_dot_h, v[1]))(n_grid)  # (Nn, N)
+    else:
         f_n = jax.vmap(lambda n: spec.fresnel_term(n, geom.o_dot_h))(n_grid)  # (Nn, N)
     a_n = diffuse_basis(f_n, geom.valid, spec.coated)  # (Nn, N)
     d_m = jax.vmap(lambda m: beckmann_ndf_tan2(geom.tan2_h, geom.cos2_h, m))(m_grid)  # (Nm, N)
@@ -258,11 +350,8 @@ def _grid_axes(spec: ModelSpec, geom: Geometry, free, theta_fixed, m_grid, n_gri
 def _grid_points(spec: ModelSpec, sums, free, theta_fixed, m_grid, n_grid):
     """``(cost (..., Nm, Nn), theta (..., Nm, Nn, P))`` of the grid from its weighted sums
     ``(s_aa, s_ab, s_bb, s_ay, s_by, s_yy)`` (shapes broadcasting to (..., Nm, Nn, C))."""
-    c = spec.n_channels
-    ks_slice = slice(2 + c, 2 + 2 * c)
     s_aa, s_ab, s_bb, s_ay, s_by, s_yy = sums
-    held = (free[2 : 2 + c], free[ks_slice], theta_fixed[2 : 2 + c], theta_fixed[ks_slice])
-    kd, ks, q = nnls2_from_sums(s_aa, s_ab, s_bb, s_ay, s_by, *held)
+    kd, ks, q = nnls2_from_sums(s_aa, s_ab, s_bb, s_ay, s_by, *_held_kd_ks(spec, free, theta_fixed))
     cost = 0.5 * jnp.sum(q + s_yy, axis=-1)  # (..., Nm, Nn)
     shape = (*cost.shape, 1)
     mm = jnp.broadcast_to(m_grid[:, None, None], shape)
@@ -277,8 +366,10 @@ def _grid_points(spec: ModelSpec, sums, free, theta_fixed, m_grid, n_grid):
 
 
 def _local_minima(cost, xp):
-    nm, nn = cost.shape
-    padded = xp.pad(cost, 1, constant_values=np.inf)
+    """Grid points no worse than their (up to 8) neighbours, over the first two axes of ``cost``
+    (any further axes are tables)."""
+    nm, nn = cost.shape[:2]
+    padded = xp.pad(cost, ((1, 1), (1, 1)) + ((0, 0),) * (cost.ndim - 2), constant_values=np.inf)
     is_min = xp.isfinite(cost)
     for di in (-1, 0, 1):
         for dj in (-1, 0, 1):
@@ -290,25 +381,53 @@ def _local_minima(cost, xp):
 def select_starts_jax(cost: jax.Array, k: int) -> jax.Array:
     """:func:`select_starts` inside jit: flat indices of the ``k`` starts, in the same order.
 
-    (It does not skip starts with equal parameters, which :func:`brdf_fit.fit` does when m or n
-    is held.) The order is that of a sort by (not a local minimum, cost, position), taken as
-    ``k`` passes of ``argmin``: under ``vmap`` over many tables a sort of each table's grid costs
-    more than the rest of the start (XLA's CPU sort: 0.95 s for 16,384 grids of 306 points).
+    ``cost`` is (Nm, Nn) or (Nm, Nn, *tables): the indices are then (k, *tables), each table's
+    selection made along the first two axes. (It does not skip starts with equal parameters,
+    which :func:`brdf_fit.fit` does when m or n is held.) The order is that of a sort by (not a
+    local minimum, cost, position), taken as ``k`` passes of a minimum over one integer key per
+    grid point (:func:`_start_keys`), each pass the least key above the last one picked: under
+    ``vmap`` over many tables a sort of each table's grid costs more than the rest of the start
+    (XLA's CPU sort: 0.95 s for 16,384 grids of 306 points), and with the tables last each pass
+    is elementwise across them.
     """
-    flat = cost.reshape(-1)
-    key = jnp.where(jnp.isfinite(flat), flat, jnp.inf)
-    group = jnp.where(_local_minima(cost, jnp).reshape(-1), 0, 1)
-    position = jnp.arange(flat.size)
-    taken = jnp.zeros(flat.size, bool)
-    chosen = []
-    for _ in range(min(k, flat.size)):
-        first_group = jnp.min(jnp.where(taken, 2, group))
-        candidate = ~taken & (group == first_group)
-        least = jnp.min(jnp.where(candidate, key, jnp.inf))
-        pick = jnp.min(jnp.where(candidate & (key == least), position, flat.size))
-        chosen.append(pick)
-        taken = taken | (position == pick)
+    size = cost.shape[0] * cost.shape[1]
+    keys, pbits = _start_keys(cost)
+    flat = keys.reshape(size, *cost.shape[2:])
+    top = jnp.iinfo(flat.dtype).max
+    chosen, last = [], None
+    for _ in range(min(k, size)):
+        pick = jnp.min(flat if last is None else jnp.where(flat > last, flat, top), axis=0)
+        chosen.append(pick & ((1 << pbits) - 1))
+        last = pick
     return jnp.stack(chosen)
+
+
+def _start_keys(cost: jax.Array) -> tuple[jax.Array, int]:
+    """One integer per grid point whose order is that of (not a local minimum, cost, position),
+    and the number of low bits that hold the position: ``(keys, pbits)``.
+
+    The cost's float bits, made monotone (negative floats, which rounding can give a cost near 0,
+    have their magnitude bits reversed), lose their ``pbits + 2`` lowest bits to make room for
+    the position below and the group above. Costs within about 2^(pbits + 2) units in the last
+    place of each other (4.5e-13 relative for 306 points in float64, 2.4e-4 in float32) are
+    therefore a tie, broken by position, where :func:`select_starts` compares them exactly.
+    """
+    dtype = jnp.result_type(cost)
+    itype = jnp.int64 if dtype == jnp.float64 else jnp.int32
+    nbits = jnp.iinfo(itype).bits
+    size = cost.shape[0] * cost.shape[1]
+    pbits = max(1, (size - 1).bit_length())
+    key = jnp.where(jnp.isfinite(cost), cost, jnp.inf)
+    bits = jax.lax.bitcast_convert_type(key, itype)
+    low = jnp.iinfo(itype).min
+    ordered = jnp.where(bits < 0, low - bits, bits)  # -0.0 and 0.0 both 0
+    group = jnp.where(_local_minima(cost, jnp), 0, 1).astype(itype)
+    position = jnp.arange(size, dtype=itype).reshape(cost.shape[:2] + (1,) * (cost.ndim - 2))
+    # |ordered| < 2^(nbits - 1) = 2 R 2^(pbits + 1): shifted right by pbits + 2 it lies within
+    # (-R, R), the group adds 0 or 2 R, and shifted back left by pbits the whole stays below
+    # 2^(nbits - 1) with the low bits free for the position.
+    top = (ordered >> (pbits + 2)) + (group << (nbits - 2 - pbits))
+    return (top << pbits) | position, pbits
 
 
 def select_starts(cost: np.ndarray, k: int) -> list[tuple[int, int]]:
