@@ -128,6 +128,36 @@ def test_kept_neighbours_belong_to_their_points_and_cannot_be_changed():
         )
 
 
+def test_neighbour_pairs_are_each_unordered_pair_once_in_order():
+    """Against the pairs written out: every sample with each of its k nearest, smaller index
+    first, each pair once, sorted (a pair found from both ends counts once)."""
+    wi, wo = synthetic.random_pairs(500, seed=3)
+    nn = clusters.nearest_neighbours(np.concatenate([wi, wo], axis=1), 4)
+    want = sorted({(min(i, int(j)), max(i, int(j))) for i in range(500) for j in nn[i]})
+    got = clusters.neighbour_pairs(wi, wo, 4)
+    assert got.tolist() == [list(p) for p in want]
+    assert clusters.neighbour_pairs(wi, wo, 4) is got  # kept for the same points
+
+
+def test_sign_statistics_of_many_replicates_are_those_of_each():
+    """:func:`_channel_t` over replicates and channels at once against :func:`_sign_statistic` of
+    each replicate and channel alone, with zeros and samples left out (which no pair uses)."""
+    rng = np.random.default_rng(11)
+    wi, wo = synthetic.random_pairs(400, seed=4)
+    pairs = clusters.neighbour_pairs(wi, wo, 8)
+    x = rng.standard_normal((5, 400, 3)) + 0.5 * wi[None, :, :1]
+    x[rng.random(x.shape) < 0.1] = 0.0
+    keep = rng.random((400, 3)) > 0.2
+    keep[:, 2] = False  # a channel with no pair: NaN
+    got = clusters._channel_t(x, keep, pairs)
+    want = [
+        [clusters._sign_statistic(x[d][:, c : c + 1], keep[:, c : c + 1], pairs)[1] for c in range(3)]
+        for d in range(5)
+    ]
+    np.testing.assert_allclose(got, np.array(want, float), rtol=1e-14, atol=0)
+    assert np.isnan(got[:, 2]).all() and np.isfinite(got[:, :2]).all()
+
+
 def _linear_problem(seed: int = 0, g: int = 8, per: int = 40, k: int = 3):
     rng = np.random.default_rng(seed)
     x = rng.standard_normal((g * per, k))

@@ -61,6 +61,7 @@ References
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,9 +162,9 @@ def _points(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
 BRUTE_FORCE_POINTS = 4096
 
 
-#: Neighbour lists kept, by the content of their points: one fit asks for those of its geometry
-#: several times (the structure test's pairs and nearest two, the noise scale's), and a session
-#: of fits of one instrument's tables for the same ones again; each costs a brute-force search.
+#: Neighbour lists and pairs kept, by the content of their points: one fit asks for those of its
+#: geometry several times (the structure test's pairs and nearest two, the noise scale's), and a
+#: session of fits of one instrument's tables for the same ones again; each costs a search.
 _NEIGHBOURS_KEPT = 8
 _neighbours: dict[tuple, np.ndarray] = {}
 
@@ -177,10 +178,15 @@ def nearest_neighbours(points: np.ndarray, k: int) -> np.ndarray:
     k = min(int(k), n - 1)
     if k < 1:
         return np.zeros((n, 0), int)
-    key = (x.shape, k, hashlib.blake2b(x.tobytes(), digest_size=16).digest())
+    return _kept(("neighbours", k), x, lambda: _search_neighbours(x, k))
+
+
+def _kept(what: tuple, x: np.ndarray, compute: Callable[[], np.ndarray]) -> np.ndarray:
+    """``compute()`` for the points ``x``, kept read-only under ``what`` and their content."""
+    key = (*what, x.shape, hashlib.blake2b(x.tobytes(), digest_size=16).digest())
     found = _neighbours.get(key)
     if found is None:
-        found = _search_neighbours(x, k)
+        found = compute()
         found.flags.writeable = False
         if len(_neighbours) >= _NEIGHBOURS_KEPT:
             _neighbours.pop(next(iter(_neighbours)))  # the oldest
@@ -221,13 +227,21 @@ def neighbour_pairs(wi: np.ndarray, wo: np.ndarray, k: int = 1) -> np.ndarray:
     On a gonioreflectometer the nearest sample shares the light direction (its ring) and has the
     next outgoing direction. A pair found from both ends counts once.
     """
-    x = _points(wi, wo)
+    x = np.ascontiguousarray(_points(wi, wo))
+    return _kept(("pairs", k), x, lambda: _pairs(x, k))
+
+
+def _pairs(x: np.ndarray, k: int) -> np.ndarray:
     nn = nearest_neighbours(x, k)
     if nn.shape[1] == 0:
         return np.zeros((0, 2), int)
-    i = np.repeat(np.arange(x.shape[0]), nn.shape[1])
-    pairs = np.sort(np.stack([i, nn.ravel()], axis=1), axis=1)
-    return np.unique(pairs, axis=0)
+    n = x.shape[0]
+    i = np.repeat(np.arange(n, dtype=np.int64), nn.shape[1])
+    j = nn.ravel().astype(np.int64)
+    # each pair as one integer (smaller index first), so that the unique pairs are a 1-D unique,
+    # in the order of np.unique(pairs, axis=0), at a tenth of its time
+    key = np.unique(np.minimum(i, j) * n + np.maximum(i, j))
+    return np.stack([key // n, key % n], axis=1)
 
 
 def nearest_two(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
@@ -265,6 +279,23 @@ def _sign_statistic(residual: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -
         return float("nan"), float("nan")
     same = int(np.sum(use & (np.sign(a) == np.sign(b))))
     return same / n, (same - 0.5 * n) / np.sqrt(0.25 * n)
+
+
+def _channel_t(residuals: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """``T`` of :func:`_sign_statistic` for each replicate and channel: residuals (D, N, C),
+    ``keep`` (N, C) -> (D, C), NaN where a channel has no pair of two non-zero residuals."""
+    d, c = residuals.shape[0], residuals.shape[2]
+    if pairs.shape[0] == 0:
+        return np.full((d, c), np.nan)
+    sign = np.sign(residuals).astype(np.int8)  # 0 where a residual is 0, which no pair uses
+    both = keep[pairs[:, 0]] & keep[pairs[:, 1]]  # (P, C)
+    prod = sign[:, pairs[:, 0]] * sign[:, pairs[:, 1]]  # (D, P, C): 1 same sign, -1 opposite, 0 unused
+    prod *= both.astype(np.int8)
+    n = np.count_nonzero(prod, axis=1)
+    same = np.count_nonzero(prod > 0, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (same - 0.5 * n) / np.sqrt(0.25 * n)
+    return np.where(n > 0, t, np.nan)
 
 
 def neighbour_structure(
@@ -380,29 +411,26 @@ def structure_test(
     pairs = neighbour_pairs(pw, po, STRUCTURE_NEIGHBOURS)
     sub = (lambda x: x) if rows is None else (lambda x: x[rows])
 
-    def per_channel_t(x: np.ndarray) -> np.ndarray:
-        xs, ks = sub(x), sub(keep)
-        return np.array([_sign_statistic(xs[:, i : i + 1], ks[:, i : i + 1], pairs)[1] for i in range(c)])
-
     share, _ = _sign_statistic(sub(r), sub(keep), pairs)
-    raw = per_channel_t(r)
+    raw = _channel_t(sub(r)[None], sub(keep), pairs)[0]
     k = jac.shape[-1]
-    null, ss = [], []
-    if k and np.any(np.isfinite(raw)):
+    null, ss = np.zeros((0, c)), np.zeros(0)
+    if k and np.any(np.isfinite(raw)) and draws > 0:
         q, _ = np.linalg.qr(jac.reshape(n * c, k))
-        rng = np.random.default_rng(20261223)
-        for _ in range(int(draws)):
-            e = (g * s * rng.standard_normal((n, c))).reshape(-1)
-            fitted = e - q @ (q.T @ e)
-            null.append(per_channel_t(fitted.reshape(n, c)))
-            ss.append(float(fitted @ fitted))
-    null = np.asarray(null, float).reshape(-1, c)
+        # the draws one after another from the seeded stream, projected in one product each way
+        e = np.random.default_rng(20261223).standard_normal((int(draws), n, c))
+        e *= g * s
+        e = e.reshape(int(draws), n * c)
+        e -= (e @ q) @ q.T
+        ss = np.einsum("ij,ij->i", e, e)
+        fitted = e.reshape(int(draws), n, c)
+        null = _channel_t(fitted if rows is None else fitted[:, rows], sub(keep), pairs)
     mean, sd = np.zeros(c), np.ones(c)
     for i in range(c):
         t = null[np.isfinite(null[:, i]), i]
         if t.size > 1:
             mean[i], sd[i] = float(t.mean()), float(t.std(ddof=1))
-    ss_null = float(np.mean(ss)) if ss else 0.0
+    ss_null = float(np.mean(ss)) if ss.size else 0.0
     ratio = float(np.sum(r * r)) / ss_null if ss_null > 0 else float("nan")
     # the sd at least that of T of independent residuals: the draws estimate it to about 12 %
     return StructureTest(
