@@ -8,6 +8,14 @@
   compiles the same ones again. ``BRDF_FIT_CACHE_DIR`` points the CLI there too, so that no test
   writes to the user's own cache. The traced-program cache that the CLI run in-process turns on
   is off again after each test, so that the other tests share their programs through that cache.
+- XLA's CPU backend compiles the suite's eager operations (thousands of small programs, one per
+  operation, shape and dtype) through its LLVM IR emitters rather than its MLIR fusion emitters
+  (``--xla_cpu_use_fusion_emitters=false`` in ``XLA_FLAGS``, unless the caller set the option): a
+  third less time per compilation (a third of the suite's files: 193 against 218 s). The fit
+  programs use these emitters anyway (:data:`brdf_fit._compiler.PROGRAM_OPTIONS`) and the
+  posterior's log-probability asks for the fusion emitters by name, so both are compiled here as
+  for users; the other jitted functions (lighting, export, reports) compile with the older
+  emitters here, which the tests' tolerances do not tell apart.
 - ``measured`` finds the measured data (``$BRDF_FIT_DATA``, else ``../shared/data/measured``
   beside the checkout). Where it is absent the tests that need it skip with
   a reason saying how to get it; ``BRDF_FIT_REQUIRE_DATA=1`` (set by ``.ci/run``) turns that skip
@@ -25,6 +33,10 @@ import shutil
 import sys
 import tempfile
 from pathlib import Path
+
+# before jax starts its backend, which reads the flags once (module docstring)
+if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_cpu_use_fusion_emitters=false".strip()
 
 import jax
 import pytest

@@ -77,8 +77,11 @@ _model_values = eqx.filter_jit(model_values)
 #: hands the logarithm, square and sum over the samples to a YNNPACK kernel, which here is slower
 #: than its own fused loop: 16 walkers x 1439 samples take 0.30 ms instead of 0.49 ms
 #: (``scripts/bench_posterior.py``). Fits are not affected (measured: no gain), so the option is
-#: set for this one function rather than globally.
-LOG_PROB_COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+#: set for this one function rather than globally. The MLIR fusion emitters are asked for by
+#: name: this program runs millions of times per compilation (unlike the fit's,
+#: :data:`brdf_fit._compiler.PROGRAM_OPTIONS`), and a process whose ``XLA_FLAGS`` turn them off
+#: (the test suite's) still gets the program that was measured.
+LOG_PROB_COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": "", "xla_cpu_use_fusion_emitters": True}
 
 
 @functools.lru_cache(maxsize=32)
