@@ -381,9 +381,9 @@ def _local_minima(cost, xp):
 def select_starts_jax(cost: jax.Array, k: int) -> jax.Array:
     """:func:`select_starts` inside jit: flat indices of the ``k`` starts, in the same order.
 
-    ``cost`` is (Nm, Nn) or (Nm, Nn, *tables): the indices are then (k, *tables), each table's
-    selection made along the first two axes. (It does not skip starts with equal parameters,
-    which :func:`brdf_fit.fit` does when m or n is held.) The order is that of a sort by (not a
+    ``cost`` is ``(Nm, Nn)`` or ``(Nm, Nn, *tables)``: the indices are then ``(k, *tables)``,
+    each table's selection made along the first two axes. (It does not skip starts with equal
+    parameters, which :func:`brdf_fit.fit` does when m or n is held.) The order is that of a sort by (not a
     local minimum, cost, position), taken as ``k`` passes of a minimum over one integer key per
     grid point (:func:`_start_keys`), each pass the least key above the last one picked: under
     ``vmap`` over many tables a sort of each table's grid costs more than the rest of the start
