@@ -228,6 +228,7 @@ def _programs(spec: ModelSpec, rtol: float, atol: float):
         u, st = jax.lax.fori_loop(0, steps, one_step, (u, state_of(u, carry)))
         return u, _carry_of(st), _result_code(st.result)
 
+    @functools.lru_cache(maxsize=8)  # a trace of the solver's init: milliseconds, every solve
     def carry_shapes(p: int, dtype) -> _Carry:
         return jax.eval_shape(lambda u: _carry_of(solver.pending_state(u)), jax.ShapeDtypeStruct((p,), dtype))
 
