@@ -73,6 +73,18 @@ def test_linear_weights_are_the_derivative_at_the_data(name, data):
     np.testing.assert_allclose(np.asarray(linear_weights(name, y, cos_i)), fd, rtol=1e-6)
 
 
+@pytest.mark.parametrize("name", LOSSES)
+def test_linear_weights_in_numpy_are_those_in_jax(name, data):
+    """The host path (``xp=np``, after a fit) returns NumPy and the traced path's numbers, at
+    negative values too (the log's weight of y = 0 there)."""
+    _, y, cos_i = data
+    y = np.concatenate([y, -np.abs(y[:3])])
+    cos_i = np.concatenate([cos_i, cos_i[:3]])
+    host = linear_weights(name, y, cos_i, xp=np)
+    assert isinstance(host, np.ndarray) and host.shape == y.shape
+    np.testing.assert_allclose(host, np.asarray(linear_weights(name, y, cos_i)), rtol=1e-14, atol=0)
+
+
 def test_cauchy_is_the_log_residual_near_zero_and_bounded_beyond():
     lr = np.array([1e-9, 1e-4, CAUCHY_SCALE, 100 * CAUCHY_SCALE])
     # build data whose log residual is lr exactly: y = 0, f cos = exp(lr) - 1, cos = 1

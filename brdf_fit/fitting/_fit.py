@@ -443,7 +443,7 @@ def _with_ring_covariance(
     keep = (w > 0) & ((wi[:, 2] > 0) & (wo[:, 2] > 0))[:, None]
     f_pos = np.maximum(f, 0.0)
     # the residual's response to a relative change of y, |dr/df| f, weighted as the residuals are
-    dr_df = np.abs(np.asarray(linear_weights(result.loss, f_pos, wi[:, 2]), float))
+    dr_df = np.abs(linear_weights(result.loss, f_pos, wi[:, 2], xp=np))
     g = np.sqrt(np.maximum(w, 0.0)) * dr_df * f_pos
     st = structure_test(wi, wo, r, jac[..., idx], g, keep, c > 1)
     structure = {

@@ -45,6 +45,7 @@ References
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -71,8 +72,8 @@ CAUCHY_SCALE = 0.02
 RELATIVE_FLOOR = 0.01
 
 
-def _cos(cos_i: ArrayLike, like: jax.Array) -> jax.Array:
-    return jnp.asarray(cos_i, dtype=like.dtype)[..., None]
+def _cos(cos_i: ArrayLike, like: jax.Array, xp: Any = jnp) -> jax.Array:
+    return xp.asarray(cos_i, dtype=like.dtype)[..., None]
 
 
 def l2_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike | None = None) -> jax.Array:
@@ -100,8 +101,8 @@ def log_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike) -> jax.Array:
     return _log1p_cos(f, c) - _log1p_cos(jnp.asarray(y, dtype=f.dtype), c)
 
 
-def _relative_delta(y: jax.Array) -> jax.Array:
-    return RELATIVE_FLOOR * jnp.mean(jnp.abs(y), axis=-2, keepdims=True) + jnp.finfo(y.dtype).tiny
+def _relative_delta(y: jax.Array, xp: Any = jnp) -> jax.Array:
+    return RELATIVE_FLOOR * xp.mean(xp.abs(y), axis=-2, keepdims=True) + xp.finfo(y.dtype).tiny
 
 
 def relative_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike | None = None) -> jax.Array:
@@ -159,20 +160,21 @@ def loss_residuals(
     return r
 
 
-def linear_weights(loss: str, y: ArrayLike, cos_i: ArrayLike) -> jax.Array:
+def linear_weights(loss: str, y: ArrayLike, cos_i: ArrayLike, xp: Any = jnp) -> jax.Array:
     """``dr/df`` of the loss at ``f = y``, shape ``(N, C)``: the weights of the linearised loss.
 
     ``l2``: 1; ``cosine_l2``: ``cos_i``; ``log`` and ``cauchy``: ``cos_i / (1 + y cos_i)``;
-    ``relative``: ``1 / (|y| + delta)``.
+    ``relative``: ``1 / (|y| + delta)``. ``xp``: ``jax.numpy`` (traceable), or ``numpy`` for
+    host code after a fit (no eager jax operations, each a program to lower in a new process).
     """
     check_loss(loss)
-    y = jnp.asarray(y)
-    c = _cos(cos_i, y)
+    y = xp.asarray(y)
+    c = _cos(cos_i, y, xp)
     if loss == "l2":
-        return jnp.ones_like(y)
+        return xp.ones_like(y)
     if loss == "cosine_l2":
-        return jnp.broadcast_to(c, y.shape)
+        return xp.broadcast_to(c, y.shape)
     if loss in ("log", "cauchy"):
         # Negative measured values: the weight of y = 0 (1 + y cos stays near 1 anyway).
-        return c / (1.0 + jnp.maximum(y, 0.0) * c)
-    return 1.0 / (jnp.abs(y) + _relative_delta(y))
+        return c / (1.0 + xp.maximum(y, 0.0) * c)
+    return 1.0 / (xp.abs(y) + _relative_delta(y, xp))

@@ -17,8 +17,6 @@ References
 
 from __future__ import annotations
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from brdf_fit.fitting import linear_weights, nearest_two, noise_scale
@@ -36,7 +34,6 @@ def multiplicative_noise(
     scale per channel; module docstring)."""
     keep = terms.keep
     f_pos = np.maximum(f, 0.0)
-    with jax.enable_x64(True):
-        g = np.abs(np.asarray(linear_weights(terms.noise.loss, jnp.asarray(f_pos), terms.wi[:, 2]))) * f_pos
+    g = np.abs(linear_weights(terms.noise.loss, f_pos, terms.wi[:, 2], xp=np)) * f_pos
     g = np.where(keep, g, 0.0)
     return g, noise_scale(r, g, keep, nearest_two(terms.wi, terms.wo), terms.noise.per_channel)
