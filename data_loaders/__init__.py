@@ -18,20 +18,43 @@ texel, a band of rows at a time (:mod:`data_loaders.capture`):
 
 from __future__ import annotations
 
-from . import spectral as spectral
-from . import synthetic as synthetic
+import importlib
+from typing import Any
+
 from ._srgb import linear_to_srgb as linear_to_srgb
 from ._srgb import srgb_to_linear as srgb_to_linear
-from .bbm_fits import read_fits as read_fits
-from .capture import Capture as Capture
-from .capture import read_capture as read_capture
-from .capture_write import write_capture as write_capture
 from .errors import LoaderError as LoaderError
 from .io import detect_format as detect_format
 from .io import load as load
-from .merl import write_merl as write_merl
 from .table import BRDFTable as BRDFTable
 from .table import concatenate as concatenate
+
+# Imported when first used (PEP 562): a fit of one file needs none of them, and the captures'
+# image readers and the spectral tables are most of this package's import time.
+_LAZY = {
+    "spectral": ("spectral", None),
+    "synthetic": ("synthetic", None),
+    "read_fits": ("bbm_fits", "read_fits"),
+    "Capture": ("capture", "Capture"),
+    "read_capture": ("capture", "read_capture"),
+    "write_capture": ("capture_write", "write_capture"),
+    "write_merl": ("merl", "write_merl"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    module, attr = _LAZY[name]
+    value = importlib.import_module(f"{__name__}.{module}")
+    value = value if attr is None else getattr(value, attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "BRDFTable",

@@ -3,7 +3,10 @@
 import subprocess
 import sys
 
+import pytest
+
 import brdf_fit as bf
+import data_loaders
 
 PUBLIC = [
     "CookTorrance",
@@ -49,6 +52,20 @@ def _modules_after(code: str) -> set[str]:
     script = f"import sys\n{code}\nprint(' '.join(sorted(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
     return set(out.split())
+
+
+def test_data_loaders_loads_its_capture_spectral_and_writer_modules_when_first_used():
+    lazy = ("capture", "capture_write", "spectral", "synthetic", "bbm_fits", "merl")
+    loaded = _modules_after("import data_loaders")
+    early = sorted(m for m in lazy if f"data_loaders.{m}" in loaded)
+    assert not early, f"import data_loaders loaded {early}"
+    names = ("Capture", "read_capture", "write_capture", "spectral", "synthetic", "read_fits", "write_merl")
+    code = f"import data_loaders as d; print(' '.join(type(getattr(d, n)).__name__ for n in {names!r}))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["type", "function", "function", "module", "module", "function", "function"]
+    with pytest.raises(AttributeError, match="no attribute 'nonesuch'"):
+        data_loaders.nonesuch
+    assert set(data_loaders.__all__) <= set(dir(data_loaders))
 
 
 HEAVY_SUBPACKAGES = ("brdf_fit.export", "brdf_fit.uncertainty", "brdf_fit.reports", "brdf_fit.lighting")
