@@ -139,22 +139,39 @@ def test_neighbour_pairs_are_each_unordered_pair_once_in_order():
     assert clusters.neighbour_pairs(wi, wo, 4) is got  # kept for the same points
 
 
-def test_sign_statistics_of_many_replicates_are_those_of_each():
-    """:func:`_channel_t` over replicates and channels at once against :func:`_sign_statistic` of
-    each replicate and channel alone, with zeros and samples left out (which no pair uses)."""
+def _sign_t_written_out(x, keep, pairs):
+    """The sign statistic pair by pair: ``(same, n)`` of the pairs of two kept non-zero residuals."""
+    same = n = 0
+    for i, j in pairs:
+        for c in range(x.shape[1]):
+            a, b = x[i, c], x[j, c]
+            if keep[i, c] and keep[j, c] and a != 0 and b != 0 and np.isfinite(a) and np.isfinite(b):
+                n += 1
+                same += (a > 0) == (b > 0)
+    return same, n
+
+
+def test_sign_statistics_of_many_replicates_are_those_written_out_pair_by_pair():
+    """:func:`_channel_t` over replicates and channels at once, and the pooled
+    :func:`_sign_statistic`, against the counts made pair by pair, with zeros, NaNs and samples
+    left out (which no pair uses)."""
     rng = np.random.default_rng(11)
-    wi, wo = synthetic.random_pairs(400, seed=4)
+    wi, wo = synthetic.random_pairs(200, seed=4)
     pairs = clusters.neighbour_pairs(wi, wo, 8)
-    x = rng.standard_normal((5, 400, 3)) + 0.5 * wi[None, :, :1]
+    x = rng.standard_normal((3, 200, 3)) + 0.5 * wi[None, :, :1]
     x[rng.random(x.shape) < 0.1] = 0.0
-    keep = rng.random((400, 3)) > 0.2
+    x[rng.random(x.shape) < 0.02] = np.nan
+    keep = rng.random((200, 3)) > 0.2
     keep[:, 2] = False  # a channel with no pair: NaN
     got = clusters._channel_t(x, keep, pairs)
-    want = [
-        [clusters._sign_statistic(x[d][:, c : c + 1], keep[:, c : c + 1], pairs)[1] for c in range(3)]
-        for d in range(5)
-    ]
-    np.testing.assert_allclose(got, np.array(want, float), rtol=1e-14, atol=0)
+    for d in range(3):
+        for c in range(3):
+            same, n = _sign_t_written_out(x[d][:, c : c + 1], keep[:, c : c + 1], pairs)
+            want = (same - 0.5 * n) / np.sqrt(0.25 * n) if n else np.nan
+            np.testing.assert_allclose(got[d, c], want, rtol=1e-14, atol=0)
+        same, n = _sign_t_written_out(x[d], keep, pairs)
+        share, t = clusters._sign_statistic(x[d], keep, pairs)
+        assert share == same / n and t == pytest.approx((same - 0.5 * n) / np.sqrt(0.25 * n), rel=1e-14)
     assert np.isnan(got[:, 2]).all() and np.isfinite(got[:, :2]).all()
 
 

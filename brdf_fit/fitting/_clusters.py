@@ -268,34 +268,40 @@ def _structure_rows(n: int) -> np.ndarray | None:
     return np.sort(np.random.default_rng(0).choice(n, STRUCTURE_MAX_SAMPLES, replace=False))
 
 
-def _sign_statistic(residual: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -> tuple[float, float]:
-    """``(share of the pairs of the same sign, T)`` of residuals (N, C) over ``pairs`` (P, 2)."""
-    if pairs.shape[0] == 0:
-        return float("nan"), float("nan")
-    a, b = residual[pairs[:, 0]], residual[pairs[:, 1]]
-    use = keep[pairs[:, 0]] & keep[pairs[:, 1]] & (a != 0) & (b != 0)
-    n = int(use.sum())
-    if n == 0:
-        return float("nan"), float("nan")
-    same = int(np.sum(use & (np.sign(a) == np.sign(b))))
-    return same / n, (same - 0.5 * n) / np.sqrt(0.25 * n)
-
-
-def _channel_t(residuals: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -> np.ndarray:
-    """``T`` of :func:`_sign_statistic` for each replicate and channel: residuals (D, N, C),
-    ``keep`` (N, C) -> (D, C), NaN where a channel has no pair of two non-zero residuals."""
+def _sign_counts(residuals: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(same, n)``, each (D, C): of the ``pairs`` (P, 2) of two kept, non-zero residuals
+    (residuals (D, N, C), ``keep`` (N, C)), those of the same sign and all of them, per replicate
+    and channel. A residual that is 0 or NaN has no sign, and no pair uses it."""
     d, c = residuals.shape[0], residuals.shape[2]
     if pairs.shape[0] == 0:
-        return np.full((d, c), np.nan)
-    sign = np.sign(residuals).astype(np.int8)  # 0 where a residual is 0, which no pair uses
+        return np.zeros((d, c), int), np.zeros((d, c), int)
+    sign = np.sign(np.where(np.isnan(residuals), 0.0, residuals)).astype(np.int8)
     both = keep[pairs[:, 0]] & keep[pairs[:, 1]]  # (P, C)
     prod = sign[:, pairs[:, 0]] * sign[:, pairs[:, 1]]  # (D, P, C): 1 same sign, -1 opposite, 0 unused
     prod *= both.astype(np.int8)
-    n = np.count_nonzero(prod, axis=1)
-    same = np.count_nonzero(prod > 0, axis=1)
+    return np.count_nonzero(prod > 0, axis=1), np.count_nonzero(prod, axis=1)
+
+
+def _t_of(same: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The sign statistic ``T = (same - n / 2) / sqrt(n / 4)`` of the counts, NaN where n = 0."""
     with np.errstate(invalid="ignore", divide="ignore"):
         t = (same - 0.5 * n) / np.sqrt(0.25 * n)
     return np.where(n > 0, t, np.nan)
+
+
+def _sign_statistic(residual: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -> tuple[float, float]:
+    """``(share of the pairs of the same sign, T)`` of residuals (N, C) over ``pairs`` (P, 2), all
+    channels pooled (:func:`_sign_counts`); NaN for both when no pair is used."""
+    same, n = (int(v.sum()) for v in _sign_counts(residual[None], keep, pairs))
+    if n == 0:
+        return float("nan"), float("nan")
+    return same / n, float(_t_of(np.asarray(same), np.asarray(n)))
+
+
+def _channel_t(residuals: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """``T`` of each replicate and channel: residuals (D, N, C), ``keep`` (N, C) -> (D, C), NaN
+    where a channel has no pair of two non-zero residuals (:func:`_sign_counts`)."""
+    return _t_of(*_sign_counts(residuals, keep, pairs))
 
 
 def neighbour_structure(
