@@ -18,7 +18,7 @@ from typing import Any
 
 import jax
 
-__all__ = ["PROGRAM_OPTIONS", "JitWithFallback", "jit"]
+__all__ = ["PROGRAM_OPTIONS", "JitWithFallback", "compile_lowered", "jit"]
 
 #: Compiler options of the fit's programs (module docstring).
 PROGRAM_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
@@ -65,3 +65,12 @@ def jit(fn: Any = None, *, options: dict[str, Any] | None = None, **jit_kwargs: 
     if fn is None:
         return lambda f: JitWithFallback(f, opts, **jit_kwargs)
     return JitWithFallback(fn, opts, **jit_kwargs)
+
+
+def compile_lowered(lowered: Any, options: dict[str, Any] | None = None) -> Any:
+    """``lowered.compile()`` (a ``jax.jit(...).lower(...)``) with :data:`PROGRAM_OPTIONS` (or
+    ``options``), or without them where this jaxlib does not know one, as :class:`JitWithFallback`."""
+    try:
+        return lowered.compile(compiler_options=PROGRAM_OPTIONS if options is None else options)
+    except Exception:  # an unknown option; any other error is raised again without them
+        return lowered.compile()

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from brdf_fit._compiler import PROGRAM_OPTIONS, JitWithFallback, jit
+from brdf_fit._compiler import PROGRAM_OPTIONS, JitWithFallback, compile_lowered, jit
 from brdf_fit.fitting import _lockstep
 from brdf_fit.fitting._problem import ModelSpec, geometry_terms
 from data_loaders import synthetic
@@ -51,3 +51,14 @@ def test_an_option_this_jaxlib_does_not_know_falls_back_to_plain_jit():
     # inside another transformation (compiler options are refused there): the plain jit
     g = jax.grad(lambda a: jnp.sum(jit(f)(a)))(x)
     np.testing.assert_allclose(np.asarray(g), 2 * np.asarray(x) / (1 + np.asarray(x) ** 2), rtol=1e-12)
+
+
+def test_a_lowered_program_compiles_with_the_options_or_without_one_this_jaxlib_does_not_know():
+    def f(x):
+        return jnp.cumsum(jnp.exp(-x * x))
+
+    x = jnp.linspace(-2.0, 2.0, 300)
+    want = np.cumsum(np.exp(-(np.asarray(x) ** 2)))
+    lowered = jax.jit(f).lower(x)
+    for options in (None, {"xla_cpu_no_such_option_for_brdf_fit": 1}):
+        np.testing.assert_allclose(np.asarray(compile_lowered(lowered, options)(x)), want, rtol=1e-12)

@@ -32,7 +32,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from brdf_fit._compiler import PROGRAM_OPTIONS
+from brdf_fit._compiler import PROGRAM_OPTIONS, compile_lowered, jit
 from brdf_fit.io import atomic_write_bytes
 
 __all__ = ["call", "enable", "enabled"]
@@ -155,14 +155,14 @@ def _load_or_compile(key: str, fn: Callable[..., Any], treedef: Any, leaves: lis
             # a program with custom calls (LAPACK on CPU) needs its handlers set up by lowering,
             # which a loaded executable skips: running one segfaults, so it is not stored here,
             # and JAX's compilation cache (when on) serves it to the next process instead
-            return _compile(lowered)
+            return compile_lowered(lowered)
         # compiled anew, not taken from JAX's compilation cache: an executable that came from there
         # serialises without its kernels on XLA's CPU backend (jax 0.10: "Function ... not found"
         # when the loaded copy runs)
         before = jax.config.jax_enable_compilation_cache
         jax.config.update("jax_enable_compilation_cache", False)
         try:
-            compiled = _compile(lowered)
+            compiled = compile_lowered(lowered)
         finally:
             jax.config.update("jax_enable_compilation_cache", before)
         if "custom_call_target" in compiled.as_text():
@@ -171,14 +171,5 @@ def _load_or_compile(key: str, fn: Callable[..., Any], treedef: Any, leaves: lis
         payload = zlib.compress(pickle.dumps(serialize(compiled), protocol=pickle.HIGHEST_PROTOCOL), 6)
         atomic_write_bytes(path, MAGIC + hashlib.sha256(payload).digest() + payload, force=True)
         return compiled
-    except Exception:  # the cache is an optimisation; plain jit always works
-        return jax.jit(flat)
-
-
-def _compile(lowered: Any) -> Any:
-    """``lowered`` compiled with the fit programs' options (:data:`brdf_fit._compiler.PROGRAM_OPTIONS`),
-    or without them where this jaxlib does not know one."""
-    try:
-        return lowered.compile(compiler_options=PROGRAM_OPTIONS)
-    except Exception:
-        return lowered.compile()
+    except Exception:  # the cache is an optimisation; jit always works
+        return jit(flat)
