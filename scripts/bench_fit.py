@@ -571,8 +571,8 @@ def lockstep_stages(values, wi, wo) -> dict:
     programs = saved[0]
 
     def _timed_programs(*a):
-        segment, shapes = programs(*a)
-        return timed("steps", segment), shapes
+        progs = programs(*a)
+        return progs._replace(segment=timed("steps", progs.segment), queue=timed("steps", progs.queue))
 
     _lockstep._programs = _timed_programs
     _lockstep._grid_starts = timed("start (grid)", saved[1])
@@ -590,31 +590,46 @@ def lockstep_stages(values, wi, wo) -> dict:
 
 
 def step_program_size(n_samples: int) -> dict:
-    """HLO size and compile time of the lockstep step program for a full chunk of texels."""
+    """HLO size and compile time (with the fit programs' compiler options) of the lockstep work
+    queue for a block of texels, and of the segment program for a full chunk of them."""
+    from brdf_fit._compiler import compile_lowered
     from brdf_fit.fitting import _lockstep
 
     spec = ModelSpec(n_channels=1, loss="l2")
     rows = max(_lockstep.SMALL_CHUNK, _lockstep.CHUNK_VALUES // n_samples)
+    block = _lockstep.QUEUE_BLOCK * rows
     wi, wo = synthetic.random_pairs(n_samples, seed=1)
     geom = _lockstep._geometry(jnp.asarray(wi), jnp.asarray(wo))
-    segment, carry_shapes = _lockstep._programs(spec, 1.01e-8, 1e-10)  # tolerances of its own: a new program
-    data = _lockstep._Rows(
-        y=jnp.ones((rows, n_samples, 1)), sqrt_w=jnp.ones((rows, n_samples, 1)),
-        free=jnp.ones((rows, 4), bool), fixed=jnp.zeros((rows, 4)),
-    )  # fmt: skip
-    u = jnp.zeros((rows, 4))
-    state = jax.tree_util.tree_map(lambda v: jnp.zeros((rows, *v.shape), v.dtype), carry_shapes(4, u.dtype))
-    lowered = segment.program.lower(u, state, geom, data, np.int32(512), np.int32(4))
-    t0 = time.perf_counter()
-    compiled = lowered.compile()
-    seconds = time.perf_counter() - t0
-    text = compiled.as_text()
-    return {
-        "rows_per_call": rows,
-        "hlo_instructions": sum(1 for line in text.splitlines() if " = " in line),
-        "hlo_chars": len(text),
-        "compile_s": seconds,
+    progs = _lockstep._programs(spec, 1.01e-8, 1e-10)  # tolerances of its own: new programs
+
+    def data(r):
+        return _lockstep._Rows(
+            y=jnp.ones((r, n_samples, 1)), sqrt_w=jnp.ones((r, n_samples, 1)),
+            free=jnp.ones((r, 4), bool), fixed=jnp.zeros((r, 4)),
+        )  # fmt: skip
+
+    state = jax.tree_util.tree_map(
+        lambda v: jnp.zeros((rows, *v.shape), v.dtype), progs.carry_shapes(4, jnp.zeros(0).dtype)
+    )
+    lowerings = {
+        "queue": lambda: progs.queue.program.lower(
+            jnp.zeros((block, 4)), geom, data(block), np.int32(block), np.int32(512), rows
+        ),
+        "segment": lambda: progs.segment.program.lower(
+            jnp.zeros((rows, 4)), state, geom, data(rows), np.int32(512), np.int32(4)
+        ),
     }
+    out = {"rows_per_call": rows, "queue_block_rows": block}
+    for name, lower in lowerings.items():
+        lowered = lower()
+        t0 = time.perf_counter()
+        text = compile_lowered(lowered).as_text()
+        out[name] = {
+            "hlo_instructions": sum(1 for line in text.splitlines() if " = " in line),
+            "hlo_chars": len(text),
+            "compile_s": time.perf_counter() - t0,
+        }
+    return out
 
 
 def bench_peer_texels(binary: Path | None, n_texels: int, repeats: int) -> dict:
@@ -741,10 +756,12 @@ def main(argv: list[str] | None = None) -> int:
     stages = {k: v for k, v in f["stages_s"].items() if not k.endswith("calls")}
     print("  stages: " + ", ".join(f"{k} {v:.3f} s" for k, v in stages.items()))
     sp = f["step_program"]
-    print(
-        f"  step program ({sp['rows_per_call']} rows a call): {sp['hlo_instructions']} HLO instructions, "
-        f"compiled in {sp['compile_s']:.2f} s"
-    )
+    sizes = {"queue": f"{sp['queue_block_rows']} rows a call", "segment": f"{sp['rows_per_call']} rows"}
+    for name, what in sizes.items():
+        print(
+            f"  {name} program ({what}): {sp[name]['hlo_instructions']} HLO instructions, "
+            f"compiled in {sp[name]['compile_s']:.2f} s"
+        )
 
     doc = {
         "python": sys.version.split()[0],

@@ -15,7 +15,9 @@ from references import grey_tables
 import brdf_fit as bf
 from brdf_fit.fitting import _batch, _lockstep
 from brdf_fit.fitting._lm import normal_equations
+from brdf_fit.fitting._parameters import to_unconstrained
 from brdf_fit.fitting._problem import ModelSpec, ProblemData, geometry_terms
+from brdf_fit.fitting._solvers import MAX_STEPS, NONFINITE
 from brdf_fit.fitting._starts import (
     _local_minima,
     distinct_grid,
@@ -344,3 +346,67 @@ def test_the_tables_named_for_the_qr_covariance_get_the_qr_answer(texels, monkey
         rel = np.maximum(1e-10, 10 * cond**2 * np.finfo(float).eps)
         for k in np.flatnonzero(~named):
             np.testing.assert_allclose(getattr(gram, name)[k], want[k], rtol=rel[k], err_msg=name)
+
+
+def _queue_rows(texels, starts=4):
+    """Rows of the lockstep problem: each texel from ``starts`` points of a small grid in (m, n),
+    kd and ks at 0.2 (unconstrained starts), with a NaN row and an all-zero row among them."""
+    wi, wo, values = texels
+    spec = ModelSpec(n_channels=1, loss="l2")
+    geom = _lockstep._geometry(jnp.asarray(wi), jnp.asarray(wo))
+    grid = [(m, n) for m in (0.08, 0.2, 0.45) for n in (1.3, 2.5)][:starts]
+    theta = np.array([[m, n, 0.2, 0.2] for _ in values for m, n in grid])
+    y = np.repeat(values, len(grid), axis=0)
+    y[5] = np.nan
+    y[11] = 0.0
+    free = np.ones_like(theta, bool)
+    u0 = to_unconstrained(theta, free, lower=spec.n_lower)
+    rows = {"y": y, "sqrt_w": np.ones_like(y), "free": free, "fixed": np.zeros_like(theta)}
+    return spec, geom, u0, rows
+
+
+def _solve(spec, geom, u0, rows, chunk, max_steps=200):
+    return _lockstep.solve_rows(spec, geom, u0, rows, 1e-8, 1e-10, max_steps, chunk=chunk)
+
+
+def _assert_same_solves(a, b):
+    u, code, steps, cost = a
+    np.testing.assert_array_equal(code, b[1])
+    np.testing.assert_array_equal(steps, b[2])
+    np.testing.assert_allclose(u, b[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(cost, b[3], rtol=1e-12, atol=1e-300)
+
+
+@pytest.fixture(scope="module")
+def queue_rows(texels):
+    return _queue_rows(texels)
+
+
+def test_the_work_queue_gives_each_row_the_answer_of_the_chunked_solve(queue_rows):
+    """48 rows in slots of 4 (two blocks of 32 and 16 rows, refilled as rows stop, the last rows
+    handed back to the chunked loop) against the chunked loop alone (one chunk of 64): the same
+    codes and step counts, u to 1e-9, costs to 1e-12; the NaN row is named non-finite."""
+    spec, geom, u0, rows = queue_rows
+    assert u0.shape[0] >= _lockstep.QUEUE_BLOCK * 4 + _lockstep.QUEUE_CHUNKS * 4
+    queued = _solve(spec, geom, u0, rows, chunk=4)
+    chunked = _solve(spec, geom, u0, rows, chunk=64)
+    _assert_same_solves(queued, chunked)
+    assert queued[1][5] == int(NONFINITE)
+    assert np.sum(queued[1] == 0) >= 40  # converged: the fit is exercised, not only its failures
+    assert len(set(queued[2].tolist())) > 3  # rows stop at different steps: slots are refilled
+
+
+def test_the_work_queue_answers_do_not_depend_on_the_order_of_the_rows(queue_rows):
+    spec, geom, u0, rows = queue_rows
+    order = np.random.default_rng(7).permutation(u0.shape[0])
+    queued = _solve(spec, geom, u0, rows, chunk=4)
+    again = _solve(spec, geom, u0[order], {k: v[order] for k, v in rows.items()}, chunk=4)
+    _assert_same_solves(again, tuple(v[order] for v in queued))
+
+
+def test_the_work_queue_stops_every_row_at_the_step_limit(queue_rows):
+    spec, geom, u0, rows = queue_rows
+    queued = _solve(spec, geom, u0, rows, chunk=4, max_steps=3)
+    _assert_same_solves(queued, _solve(spec, geom, u0, rows, chunk=64, max_steps=3))
+    assert np.max(queued[2]) == 3
+    assert np.sum(queued[1] == int(MAX_STEPS)) >= 10

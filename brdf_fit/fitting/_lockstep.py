@@ -10,11 +10,15 @@ damping, acceptance and MINPACK tests, per table) advancing every unfinished tab
   (:func:`batched_normal_equations`): the closed-form Jacobian fused into one reduction over the
   samples with the P (P + 3) / 2 sums as its outputs, never stored as a (B, M, P) array;
 - the geometry (half vectors, G, the cosines) is computed once for the batch;
-- each row keeps its own damping, acceptance and termination, and the rows advance in segments of
-  :data:`SEGMENT_STEPS` steps; between segments the rows that have stopped leave the work, and the
-  rest are packed into full chunks of one compiled shape (a table that needs many steps costs its
-  own steps only, not a whole chunk's: no ``vmap`` of a ``while_loop`` waiting for its slowest
-  member);
+- each row keeps its own damping, acceptance and termination. A large batch goes through a work
+  queue on the device (:func:`_queue_of`): a fixed set of row slots advances a few steps at a
+  time, and the slots of the rows that have stopped take the next rows, inside one
+  ``while_loop`` (a step of the slots is a step that rows need, and one dispatch serves
+  thousands of rows). Its last rows, and small batches, advance in segments of
+  :data:`SEGMENT_STEPS` steps, between which the rows that have stopped leave the work and the
+  rest are packed into chunks of two compiled shapes. Either way a table that needs many steps
+  costs its own steps only, not a whole chunk's: no ``vmap`` of a ``while_loop`` waiting for its
+  slowest member;
 - the damped P x P systems are solved by the block Cholesky of
   :func:`~brdf_fit.fitting._lm.solve_normal`, vector operations over the rows (no per-table LAPACK
   call in the loop).
@@ -195,10 +199,21 @@ def _carry_of(st) -> _Carry:
     return _Carry(*(getattr(st, f) for f in _Carry._fields))
 
 
+class _Programs(NamedTuple):
+    """The solver's compiled programs for one spec and tolerances (:func:`_programs`)."""
+
+    #: ``(u, carry, geom, rows, cap, steps) -> (u, carry, code)``: ``steps`` steps of the rows given
+    segment: Any
+    #: ``(u, geom, rows, n_rows, cap, slots) -> (u, carry, code)``: the work queue (:func:`_queue_of`)
+    queue: Any
+    #: ``(p, dtype) -> _Carry`` of the shapes of one row's carry
+    carry_shapes: Any
+
+
 @functools.lru_cache(maxsize=16)
-def _programs(spec: ModelSpec, rtol: float, atol: float):
-    """The segment program, jitted for ``spec`` and the tolerances (shapes: jit's cache), and the
-    shapes of its carry for ``p`` parameters (``carry_shapes(p)``)."""
+def _programs(spec: ModelSpec, rtol: float, atol: float) -> _Programs:
+    """The segment and work-queue programs, jitted for ``spec`` and the tolerances (shapes: jit's
+    cache), and the shapes of their carry for ``p`` parameters (``carry_shapes(p)``)."""
     solver = fused_lm(spec, rtol, atol, step_cap=None)
 
     def normal(u, geom, rows):
@@ -209,36 +224,133 @@ def _programs(spec: ModelSpec, rtol: float, atol: float):
     def state_of(u, carry):
         # only unfinished rows enter a segment, and a step sets the result of every row it takes
         stepped = jax.vmap(lambda c: _State(**c._asdict(), result=optx.RESULTS.successful))(carry)
-        fresh = jax.vmap(solver.pending_state)(u)
-        return jax.tree_util.tree_map(lambda f, st: _rows_where(carry.pending, f, st), fresh, stepped)
+        return _rows_where(carry.pending, jax.vmap(solver.pending_state)(u), stepped)
 
-    @jit
-    def segment(u, carry, geom, rows, cap, steps):
-        capped = eqx.tree_at(lambda s: s.step_cap, solver, cap)
+    def steps_of(capped, geom, rows, u, st, steps):
+        """``steps`` steps of every row of ``(u, st)``; a row that has stopped stays as it is."""
 
         def one_step(_, c):
             u, st = c
             delta, ok = jax.vmap(capped.propose)(u, st)
             cost, a, g = normal(u + delta, geom, rows)
             u_next, new = jax.vmap(capped.advance)(u, st, delta, ok, cost, a, g)
-            # a row that has stopped stays as it is
-            keep = lambda old, nw: _rows_where(st.terminate, old, nw)  # noqa: E731
-            return keep(u, u_next), jax.tree_util.tree_map(keep, st, new)
+            return _rows_where(st.terminate, u, u_next), _rows_where(st.terminate, st, new)
 
-        u, st = jax.lax.fori_loop(0, steps, one_step, (u, state_of(u, carry)))
+        return jax.lax.fori_loop(0, steps, one_step, (u, st))
+
+    @jit
+    def segment(u, carry, geom, rows, cap, steps):
+        capped = eqx.tree_at(lambda s: s.step_cap, solver, cap)
+        u, st = steps_of(capped, geom, rows, u, state_of(u, carry), steps)
         return u, _carry_of(st), _result_code(st.result)
+
+    queue = jit(_queue_of(solver, steps_of), static_argnums=5)
 
     @functools.lru_cache(maxsize=8)  # a trace of the solver's init: milliseconds, every solve
     def carry_shapes(p: int, dtype) -> _Carry:
         return jax.eval_shape(lambda u: _carry_of(solver.pending_state(u)), jax.ShapeDtypeStruct((p,), dtype))
 
     key = f"{_spec_key(spec)}|{rtol!r}|{atol!r}"
-    return _cached("lockstep-segment", key, segment), carry_shapes
+    return _Programs(
+        _cached("lockstep-segment", key, segment), _cached("lockstep-queue", key, queue), carry_shapes
+    )
 
 
-def _rows_where(mask: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
-    """``a`` on the rows (leading axis) where ``mask``, else ``b``."""
-    return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (a.ndim - 1)), a, b)
+#: Rows per call of the work queue, in chunks (its slots); a batch's last block goes through it
+#: if it holds at least :data:`QUEUE_CHUNKS` chunks of rows.
+QUEUE_BLOCK = 8
+QUEUE_CHUNKS = 2
+#: Steps the work queue's slots take between two refills (a row that stops mid-way idles for the
+#: rest of them; a refill gathers a slot's rows and scatters its answers).
+QUEUE_STEPS = 2
+
+
+def _queue_of(solver, steps_of):
+    """The work-queue program: R rows solved from their starts through ``slots`` row slots.
+
+    ``slots`` rows advance together :data:`QUEUE_STEPS` steps at a time; after each such segment
+    the rows that have stopped (their own tests, or ``cap`` steps) write their answer out and their
+    slots take the next rows not yet started (a cumulative sum over the free slots and a gather),
+    all inside one ``while_loop``: one dispatch for the whole batch, and every step of a full
+    slot set is a step some row needs. Once no row is left to start and fewer than
+    :data:`QUEUE_HANDOVER` of the slots are busy, the program writes the busy rows' state out
+    and stops; the caller finishes them in small chunks (:func:`solve_rows`). A row's iterates
+    depend on its own data only, whatever slot it runs in and whichever rows share the segment.
+
+    Arguments: ``u`` (R', P) starts, ``rows`` (R', ...) with R' >= R padded, ``n_rows`` = R (the
+    padding is never started), ``cap`` the step limit, ``slots`` static. Returns ``(u, carry,
+    code)`` of all R' rows (padding: zeros).
+    """
+
+    def queue(u_all, geom, rows_all, n_rows, cap, slots):
+        capped = eqx.tree_at(lambda s: s.step_cap, solver, cap)
+        r_pad, p = u_all.shape
+        empty = jnp.int32(r_pad)  # the slot's row when it holds none (scatters to it are dropped)
+        fresh = jax.vmap(solver.pending_state)(jnp.zeros((slots, p), u_all.dtype))
+        idle = dataclasses.replace(fresh, terminate=jnp.ones(slots, bool), pending=jnp.zeros(slots, bool))
+        zeros = lambda x: jnp.zeros((r_pad, *x.shape[1:]), x.dtype)  # noqa: E731
+        out0 = (
+            jnp.zeros_like(u_all),
+            jax.tree_util.tree_map(zeros, _carry_of(idle)),
+            jnp.zeros(r_pad, jnp.int32),
+        )
+        take = lambda a, i: jnp.take(a, i, axis=0, mode="clip")  # noqa: E731
+
+        def write(out, row, mask, u, st):
+            """Rows ``row`` of ``out`` set to the slots' ``u, st`` where ``mask``."""
+            at = jnp.where(mask, row, empty)
+            put = lambda o, v: o.at[at].set(v, mode="drop")  # noqa: E731
+            return (
+                put(out[0], u),
+                jax.tree_util.tree_map(put, out[1], _carry_of(st)),
+                put(out[2], _result_code(st.result)),
+            )
+
+        def refill(row, u, st, data, start):
+            """The free slots take the next rows from ``start`` on."""
+            free = row == empty
+            new = start + jnp.cumsum(free, dtype=jnp.int32) - 1
+            got = free & (new < n_rows)
+            at = jnp.where(got, new, 0)
+            row = jnp.where(got, new, row)
+            u = _rows_where(got, take(u_all, at), u)
+            data = jax.tree_util.tree_map(lambda a, d: _rows_where(got, take(a, at), d), rows_all, data)
+            st = _rows_where(got, jax.vmap(solver.pending_state)(u), st)
+            return row, u, st, data, jnp.minimum(start + jnp.sum(free, dtype=jnp.int32), n_rows)
+
+        def busy_count(row):
+            return jnp.sum(row != empty)
+
+        def more(c):
+            row, start = c[0], c[4]
+            return (start < n_rows) | (busy_count(row) * QUEUE_HANDOVER > slots)
+
+        def body(c):
+            row, u, st, data, start, out = c
+            row, u, st, data, start = refill(row, u, st, data, start)
+            u, st = steps_of(capped, geom, data, u, st, QUEUE_STEPS)
+            done = (row != empty) & (st.terminate | (st.num_steps >= cap))
+            out = write(out, row, done, u, st)
+            return jnp.where(done, empty, row), u, st, data, start, out
+
+        data0 = jax.tree_util.tree_map(lambda a: take(a, jnp.zeros(slots, jnp.int32)), rows_all)
+        init = (jnp.full(slots, empty), jnp.zeros((slots, p), u_all.dtype), idle, data0, jnp.int32(0), out0)
+        row, u, st, _, _, out = jax.lax.while_loop(more, body, init)
+        return write(out, row, row != empty, u, st)
+
+    return queue
+
+
+#: The work queue hands its last rows over when fewer than 1 / QUEUE_HANDOVER of its slots are
+#: busy: a step of a full slot set costs the same with one busy row as with all of them.
+QUEUE_HANDOVER = 2
+
+
+def _rows_where(mask: jax.Array, a: Any, b: Any) -> Any:
+    """``a`` on the rows (leading axis) where ``mask``, else ``b`` (arrays or trees of them)."""
+    return jax.tree_util.tree_map(
+        lambda x, y: jnp.where(jnp.reshape(mask, mask.shape + (1,) * (x.ndim - 1)), x, y), a, b
+    )
 
 
 def _spec_key(spec: ModelSpec) -> str:
@@ -271,15 +383,20 @@ SMALL_STEPS = 4 * SEGMENT_STEPS
 SMALL_TABLES = 8
 
 
-def _plan(rows: np.ndarray, chunk: int, small: int = SMALL_CHUNK) -> list[tuple[np.ndarray, int]]:
-    """``rows`` cut into ``(indices, size)`` calls of two compiled sizes: full chunks while many
-    rows are left, chunks of ``small`` for the last few (one compilation per size, whatever the
-    number of rows; a row's answer does not depend on the size of the batch it came in)."""
+def _plan(
+    rows: np.ndarray, chunk: int, small: int = SMALL_CHUNK, full_from: int | None = None
+) -> list[tuple[np.ndarray, int]]:
+    """``rows`` cut into ``(indices, size)`` calls of two compiled sizes: full chunks while more
+    than ``full_from`` rows are left (default: ``chunk // 2``: a small chunk's row-step costs
+    little more than a full one's, a half-empty chunk's twice), chunks of ``small`` for the last
+    few (one compilation per size, whatever the number of rows; a row's answer does not depend on
+    the size of the batch it came in)."""
+    full_from = chunk // 2 if full_from is None else full_from
     out = []
     k = 0
     while k < rows.size:
         left = rows.size - k
-        size = chunk if left > max(chunk // 8, small) else min(small, chunk)
+        size = chunk if left > max(full_from, small) else min(small, chunk)
         out.append((rows[k : k + size], size))
         k += size
     return out
@@ -298,18 +415,20 @@ def solve_rows(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Solve R independent rows from ``u0`` (R, P) in lockstep: ``(u, code, steps, cost)``.
 
-    ``rows``: ``y, sqrt_w`` (R, N, C), ``free, fixed`` (R, P), NumPy. The rows advance
-    :data:`SEGMENT_STEPS` steps at a time in chunks of ``chunk`` rows (default: at most
-    :data:`CHUNK_VALUES` values); after each segment the rows that have stopped drop out and the
-    rest are packed into full chunks again (copies of the last row fill a chunk, dropped). The
-    chunks of a pass go round the ``devices`` (default: the default device), all dispatched
-    before any is read.
+    ``rows``: ``y, sqrt_w`` (R, N, C), ``free, fixed`` (R, P), NumPy. ``chunk`` rows (default: at
+    most :data:`CHUNK_VALUES` values) advance together. Blocks of :data:`QUEUE_BLOCK` chunks of
+    rows go through the work queue (:func:`_queue_of`, ``chunk`` slots; a last block only if it
+    holds :data:`QUEUE_CHUNKS` chunks). The rows it hands back and those of smaller batches
+    advance :data:`SEGMENT_STEPS` steps at a time in chunks; after each segment the rows that
+    have stopped drop out and the rest are packed into chunks again (copies of the last row fill
+    a chunk, dropped). The blocks, and the chunks of a pass, go round the ``devices`` (default:
+    the default device), all dispatched before any is read.
     """
     r_count = u0.shape[0]
     n_values = rows["y"].shape[1] * rows["y"].shape[2]
     chunk = max(SMALL_CHUNK, CHUNK_VALUES // n_values) if chunk is None else max(1, int(chunk))
     devices = [jax.devices()[0]] if not devices else list(devices)
-    segment, carry_shapes = _programs(spec, float(rtol), float(atol))
+    segment, queue, carry_shapes = _programs(spec, float(rtol), float(atol))
     cap = np.asarray(max_steps, np.int32)
     u = np.array(u0)
 
@@ -327,6 +446,20 @@ def solve_rows(
     )._replace(pending=np.ones(r_count, bool))
     code = np.zeros(r_count, np.int32)
     pending = np.arange(r_count)
+    # blocks of QUEUE_BLOCK chunks through the work queue (one compiled shape); a last block of
+    # fewer than QUEUE_CHUNKS chunks joins the queue's last rows in the chunks below
+    block = QUEUE_BLOCK * chunk
+    blocks = [pending[k : k + block] for k in range(0, r_count, block)]
+    blocks = [b for b in blocks if b.size >= QUEUE_CHUNKS * chunk]
+    calls = []
+    for k, part in enumerate(blocks):
+        sel, place, data = gather(part, block, k)
+        calls.append((part, queue(place(u[sel]), place(geom), data, np.int32(part.size), cap, chunk)))
+    for part, (u_out, carry, c) in calls:
+        u[part] = np.asarray(u_out)[: part.size]
+        _scatter(state, carry, part)
+        code[part] = np.asarray(c)[: part.size]
+    pending = pending[~state.terminate & (state.num_steps < max_steps)]
     while pending.size:
         calls = []  # the chunks of a pass, dispatched before any is read
         for k, (idx, size) in enumerate(_plan(pending, chunk)):
