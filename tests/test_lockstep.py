@@ -365,8 +365,8 @@ def _queue_rows(texels, starts=4):
     return spec, geom, u0, rows
 
 
-def _solve(spec, geom, u0, rows, chunk, max_steps=200):
-    return _lockstep.solve_rows(spec, geom, u0, rows, 1e-8, 1e-10, max_steps, chunk=chunk)
+def _solve(spec, geom, u0, rows, chunk, max_steps=200, devices=None):
+    return _lockstep.solve_rows(spec, geom, u0, rows, 1e-8, 1e-10, max_steps, chunk=chunk, devices=devices)
 
 
 def _assert_same_solves(a, b):
@@ -385,7 +385,8 @@ def queue_rows(texels):
 def test_the_work_queue_gives_each_row_the_answer_of_the_chunked_solve(queue_rows):
     """48 rows in slots of 4 (two blocks of 32 and 16 rows, refilled as rows stop, the last rows
     handed back to the chunked loop) against the chunked loop alone (one chunk of 64): the same
-    codes and step counts, u to 1e-9, costs to 1e-12; the NaN row is named non-finite."""
+    codes and step counts, u to 1e-9, costs to 1e-12; the NaN row is named non-finite. The same
+    with the blocks on two devices."""
     spec, geom, u0, rows = queue_rows
     assert u0.shape[0] >= _lockstep.QUEUE_BLOCK * 4 + _lockstep.QUEUE_CHUNKS * 4
     queued = _solve(spec, geom, u0, rows, chunk=4)
@@ -394,6 +395,9 @@ def test_the_work_queue_gives_each_row_the_answer_of_the_chunked_solve(queue_row
     assert queued[1][5] == int(NONFINITE)
     assert np.sum(queued[1] == 0) >= 40  # converged: the fit is exercised, not only its failures
     assert len(set(queued[2].tolist())) > 3  # rows stop at different steps: slots are refilled
+    # the blocks going round two devices (here the same one twice: the placement and the order
+    # of the reads are those of two)
+    _assert_same_solves(_solve(spec, geom, u0, rows, chunk=4, devices=[jax.devices()[0]] * 2), chunked)
 
 
 def test_the_work_queue_answers_do_not_depend_on_the_order_of_the_rows(queue_rows):

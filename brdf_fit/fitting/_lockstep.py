@@ -674,12 +674,11 @@ def _grid_starts(cfg, geom, y, sqrt_w, free_user, fixed_vals, m_grid, n_grid):
     b = y.shape[0]
     chunk = max(SMALL_TABLES, GRID_POINTS // (np.size(m_grid) * len(n_grid)))
     held = [jnp.asarray(v) for v in (free_user, fixed_vals, m_grid, n_grid)]
-    theta0, real = [], []
+    calls = []  # all dispatched before any is read: the host gathers the next while one runs
     for part, size in _plan(np.arange(b), chunk, SMALL_TABLES):
         sel = np.concatenate([part, np.repeat(part[-1:], size - part.size)])
-        t, r = run(geom, y[sel], sqrt_w[sel], *held)
-        theta0.append(np.asarray(t)[: part.size])
-        real.append(np.asarray(r)[: part.size])
+        calls.append((part.size, run(geom, y[sel], sqrt_w[sel], *held)))
+    theta0, real = ([np.asarray(out[i])[:n] for n, out in calls] for i in (0, 1))
     return np.concatenate(theta0), np.concatenate(real)
 
 
