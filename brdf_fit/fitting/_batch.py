@@ -358,14 +358,11 @@ def _assemble(res: engine.TableFit, setup: FitSetup, t_start: float, n_dev: int)
     wi, wo, y, w = setup.table
     a, m = res.answer, res.answer.metrics
     b = a.theta.shape[0]
-    statuses, messages = [], []
-    plain = _plain_tables(res, setup)
-    plain_status = fit_status(int(SUCCESS), True, 1.0, ILL_CONDITIONED, max_steps)
-    for i in range(b):
-        # converged, well conditioned, a lobe that samples see: no per-table work
-        status, message = plain_status if plain[i] else _table_status(res, setup, i)
-        statuses.append(status)
-        messages.append(message)
+    # converged, well conditioned, a lobe that samples see: no per-table work
+    status, message = fit_status(int(SUCCESS), True, 1.0, ILL_CONDITIONED, max_steps)
+    statuses, messages = [status] * b, [message] * b
+    for i in np.flatnonzero(~_plain_tables(res, setup)):
+        statuses[i], messages[i] = _table_status(res, setup, i)
     free_user = ~held_user
     # a held-at-bound parameter has no standard error (NaN) but a one-sided upper limit, as in fit()
     bound = free_user[None, :] & ~a.free.astype(bool)
