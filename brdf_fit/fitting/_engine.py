@@ -41,9 +41,10 @@ import numpy as np
 from brdf_fit._compiler import jit
 from brdf_fit.fitting._covariance import GaussNewtonStats, gauss_newton_stats
 from brdf_fit.fitting._jacobian import ResidualFn, residuals_and_jacobian_theta
-from brdf_fit.fitting._losses import linear_weights, log_residuals
+from brdf_fit.fitting._losses import linear_weights, log_difference
 from brdf_fit.fitting._parameters import N_LOWER, to_constrained, to_unconstrained
 from brdf_fit.fitting._problem import ModelSpec, ProblemData, geometry_terms, linear_basis, residuals_theta
+from brdf_fit.fitting._small_linalg import sums
 from brdf_fit.fitting._solvers import MAX_STEPS, NONFINITE, SUCCESS, make_optx_solver, optx_solve_one
 from brdf_fit.fitting._starts import distinct_grid, grid_scan, select_starts_jax
 from brdf_fit.physics import BECKMANN_REACH, beckmann_exponent
@@ -221,24 +222,42 @@ def diagnose(
     a, b = linear_basis(spec, m, n, geom, k)
     f = a[:, None] * kd + b[:, None] * ks
     valid = geom.valid > 0
-    log_r = jnp.where(valid[:, None], log_residuals(f, data.y, geom.cos_i), 0.0)
-    n_valid = jnp.maximum(jnp.sum(valid) * spec.n_channels, 1)
-    diff = jnp.where(valid[:, None], f - data.y, 0.0)
-    y_valid = jnp.where(valid[:, None], data.y, 0.0)
+    tiny = jnp.finfo(a.dtype).tiny
+
+    def flat(x):  # an (N, 1) or (N, C) array as the (N C,) values of f
+        return jnp.broadcast_to(x, f.shape).reshape(-1)
+
+    # The values on their flattened form, and each group of sums over them as one reduction
+    # (small_linalg.sums): XLA's CPU loops vectorise along the minor axis, and one of size C = 1
+    # left the log residuals' log1p a scalar loop; a jnp.sum over the samples goes to YNNPACK
+    # with its summand written out first. (Under vmap over 2,048 tables of 64 samples the
+    # diagnosis took 8-15 ms so, 2-3 ms now, most of it the residuals and Jacobian.)
+    valid_m, f_m, y_m = flat(valid[:, None]), f.reshape(-1), data.y.reshape(-1)
+    log_r = jnp.where(valid_m, log_difference(f_m, y_m, flat(geom.cos_i[:, None])), 0.0)
+    diff = jnp.where(valid_m, f_m - y_m, 0.0)
+    y_valid = jnp.where(valid_m, y_m, 0.0)
     spec_part = jnp.abs(b[:, None] * ks)
     diff_part = jnp.abs(a[:, None] * kd)
-    share = jnp.sum(spec_part) / jnp.maximum(jnp.sum(spec_part + diff_part), jnp.finfo(a.dtype).tiny)
+    rr, ll, dd, yy, s_spec, s_all = sums(
+        [r * r, log_r * log_r, diff * diff, y_valid * y_valid, flat(spec_part), flat(spec_part + diff_part)]
+    )
     x = beckmann_exponent(geom.tan2_h, m)
-    in_lobe = (x >= 0.05) & (x <= BECKMANN_REACH) & valid & jnp.any(spec_part > 0.1 * diff_part, axis=1)
+    # the lobe above a tenth of the diffuse term in some channel (written out over the channels)
+    above = [spec_part[:, c] > 0.1 * diff_part[:, c] for c in range(spec.n_channels)]
+    above = functools.reduce(jnp.logical_or, above)
+    in_lobe = (x >= 0.05) & (x <= BECKMANN_REACH) & valid & above
+    counts = [jnp.asarray(v, dtype=int) for v in (valid, in_lobe, (x <= BECKMANN_REACH) & valid)]
+    n_valid, lobe_samples, lobe_reach = sums(counts)
+    n_valid = jnp.maximum(n_valid * spec.n_channels, 1)
     cos_d = jnp.clip(jnp.where(valid, geom.o_dot_h, 1.0), 0.0, 1.0)
     metrics = Metrics(
-        rms_loss=jnp.sqrt(jnp.sum(r * r) / residual_count(spec, data)),
-        relative_rms=jnp.linalg.norm(diff) / jnp.maximum(jnp.linalg.norm(y_valid), jnp.finfo(a.dtype).tiny),
-        log_rms=jnp.sqrt(jnp.sum(log_r * log_r) / n_valid),
-        rms=jnp.sqrt(jnp.sum(diff * diff) / n_valid),
-        specular_share=share,
-        lobe_samples=jnp.sum(in_lobe),
-        lobe_reach=jnp.sum((x <= BECKMANN_REACH) & valid),
+        rms_loss=jnp.sqrt(rr / residual_count(spec, data)),
+        relative_rms=jnp.sqrt(dd) / jnp.maximum(jnp.sqrt(yy), tiny),
+        log_rms=jnp.sqrt(ll / n_valid),
+        rms=jnp.sqrt(dd / n_valid),
+        specular_share=s_spec / jnp.maximum(s_all, tiny),
+        lobe_samples=lobe_samples,
+        lobe_reach=lobe_reach,
         peak_reflectance=jnp.max(ks * spec.fresnel_term(n, jnp.ones((), a.dtype), k)),
         max_theta_d_deg=jnp.degrees(jnp.arccos(jnp.min(cos_d))),
     )

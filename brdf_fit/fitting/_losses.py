@@ -59,6 +59,7 @@ __all__ = [
     "cosine_l2_residuals",
     "l2_residuals",
     "linear_weights",
+    "log_difference",
     "log_residuals",
     "loss_residuals",
     "relative_residuals",
@@ -97,8 +98,13 @@ def _log1p_cos(v: jax.Array, c: jax.Array) -> jax.Array:
 def log_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike) -> jax.Array:
     """``ln(1 + f cos theta_i) - ln(1 + y cos theta_i)`` (Löw et al. 2012)."""
     f = jnp.asarray(f)
-    c = _cos(cos_i, f)
-    return _log1p_cos(f, c) - _log1p_cos(jnp.asarray(y, dtype=f.dtype), c)
+    return log_difference(f, jnp.asarray(y, dtype=f.dtype), _cos(cos_i, f))
+
+
+def log_difference(f: jax.Array, y: jax.Array, c: jax.Array) -> jax.Array:
+    """:func:`log_residuals` of values ``f, y`` and cosines ``c`` of one shape, element by element
+    (any shape: the caller's, e.g. the flattened ``(N C,)`` values with their cosines repeated)."""
+    return _log1p_cos(f, c) - _log1p_cos(y, c)
 
 
 def _relative_delta(y: jax.Array, xp: Any = jnp) -> jax.Array:

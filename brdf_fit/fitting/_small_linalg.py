@@ -56,6 +56,7 @@ __all__ = [
     "gram_svd",
     "householder_r",
     "jacobi_svd",
+    "sums",
     "thin_svd",
     "upper_inverse",
 ]
@@ -195,18 +196,27 @@ def thin_svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
     return jacobi_svd(householder_r(a))
 
 
+def sums(terms: list[jax.Array] | tuple[jax.Array, ...]) -> tuple[jax.Array, ...]:
+    """The sums over their axis 0 of arrays (M, ...) of one dtype, as one variadic reduction: under
+    ``vmap`` a single loop over the rows of the batch, into which XLA fuses the terms' products.
+    (XLA's CPU backend of jaxlib 0.10 hands a ``jnp.sum`` over the rows to its YNNPACK library
+    instead, with the summand written out first: under ``vmap`` over 2,048 tables of 64 rows the
+    leverages and weights of the HC3 meat took 2-4 ms so, the whole answer 7-10 ms.)"""
+    terms = tuple(terms)
+    zeros = tuple(jnp.zeros((), t.dtype) for t in terms)
+    return jax.lax.reduce(terms, zeros, lambda x, y: tuple(u + v for u, v in zip(x, y, strict=True)), (0,))
+
+
 def gram(a: jax.Array, weights: jax.Array | None = None) -> jax.Array:
     """``a^T diag(weights) a`` (P, P) of ``a`` (M, P): the ``P (P + 1) / 2`` sums over the rows as
-    one variadic reduction (under ``vmap`` a single loop over the batch's rows, into which XLA fuses
-    the products; a batch of small matrix products runs several times slower on CPU)."""
+    one variadic reduction (:func:`sums`; a batch of small matrix products runs several times
+    slower on CPU)."""
     p = a.shape[-1]
     b = a if weights is None else a * weights[:, None]
     pairs = [(i, k) for i in range(p) for k in range(i, p)]
-    terms = tuple(b[:, i] * a[:, k] for i, k in pairs)
-    zeros = tuple(jnp.zeros((), a.dtype) for _ in terms)
-    sums = jax.lax.reduce(terms, zeros, lambda x, y: tuple(u + v for u, v in zip(x, y, strict=True)), (0,))
+    out = sums([b[:, i] * a[:, k] for i, k in pairs])
     entries: list[list[jax.Array]] = [[jnp.zeros((), a.dtype)] * p for _ in range(p)]
-    for (i, k), v in zip(pairs, sums, strict=True):
+    for (i, k), v in zip(pairs, out, strict=True):
         entries[i][k] = entries[k][i] = v
     return jnp.stack([jnp.stack(row) for row in entries])
 
