@@ -47,6 +47,7 @@ References
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 __all__ = [
@@ -133,10 +134,16 @@ def gauss_newton_stats(
     of one Jacobian); both are backward stable and agree to rounding.
 
     ``gram``: the R factor of Jn by CholeskyQR2 instead, from its Gram matrix ``Jn^T Jn``
-    (:func:`brdf_fit.fitting._small_linalg.cholesky_qr2`: two fused passes over the rows, P x P
-    Cholesky factorisations, then the Jacobi SVD of R; ``lapack`` is then not used), the leverages
-    from its orthonormal Q and the HC3 meat as fused sums: a fraction of the QR's time for a batch
-    of many small tables under ``vmap``. Forming the Gram squares the condition number (Higham
+    (:func:`brdf_fit.fitting._small_linalg.cholesky_qr2`: two fused passes over the rows and P x P
+    Cholesky factorisations; ``lapack`` is then not used), and from it, without the SVD's vectors:
+    ``(Jn^T Jn)^-1 = R^-1 R^-T`` (the product of the two triangular inverses the passes apply), the
+    leverages as the squared row norms of its orthonormal Q, the HC3 meat and the sums over the
+    rows as fused reductions, and the condition number ``S_max / S_min`` from the singular values
+    of R alone (:func:`~brdf_fit.fitting._small_linalg.singular_values`, the one-sided Jacobi
+    sweeps without V; each value to about ``eps`` times the largest, as the QR route's, so the
+    two agree to about ``cond eps``). An identified column with a zero Cholesky pivot (R exactly
+    singular) gets ``cond = inf`` and an infinite covariance. A fraction of the QR's time for a
+    batch of many small tables under ``vmap``. Forming the Gram squares the condition number (Higham
     2002, "Accuracy and Stability of Numerical Algorithms", ch. 20), which the second pass of
     CholeskyQR2 repairs only while ``cond^2 eps`` is well below 1 (Yamamoto et al. 2015, ETNA 44):
     the caller computes the tables that :func:`gram_untrusted` names (a condition number above
@@ -145,50 +152,73 @@ def gauss_newton_stats(
     """
     import jax.numpy as jnp
 
-    from brdf_fit.fitting._small_linalg import cholesky_qr2, jacobi_svd, thin_svd
+    from brdf_fit.fitting._small_linalg import cholesky_qr2, matmul, singular_values, sums, thin_svd
 
     j, r = jac_theta, residuals
     p = j.shape[1]
-    norms = jnp.sqrt(jnp.sum(j * j, axis=0))
+    # the columns' squared norms, the rows that are not all 0 and sum r^2
+    cols = [j[:, k] for k in range(p)]
+    nonzero = functools.reduce(jnp.logical_or, (c != 0 for c in cols), r != 0)
+    if gram:  # in one reduction (small_linalg.sums; the count as a float, exact to 2^53 rows)
+        *squares, n_rows, rr = sums([c * c for c in cols] + [nonzero.astype(j.dtype), r * r])
+        squares, n_rows = jnp.stack(squares), n_rows.astype(int)
+    else:  # the QR routes' sums, as fit() of one table has always summed them
+        squares, n_rows, rr = jnp.sum(j * j, axis=0), jnp.sum(nonzero), jnp.sum(r * r)
+    norms = jnp.sqrt(squares)
     scale = jnp.max(jnp.where(free, norms, 0.0))
     identified = free & (norms > 1e-12 * scale) & jnp.isfinite(norms)
     n_id = jnp.sum(identified)
     norms_safe = jnp.where(identified, norms, 1.0)
     jn = jnp.where(identified, j / norms_safe, 0.0)
-    m_eff = jnp.sum(jnp.any(j != 0, axis=1) | (r != 0))
-    dof = jnp.maximum(m_eff - n_id, 1)
+    dof = jnp.maximum(n_rows - n_id, 1)
     m_rows = jn.shape[0]
     # fewer rows than parameters: zero rows added, so that there are P singular values (the extra
     # ones are 0 and the parameters they belong to undetermined)
     jn_rows = jnp.concatenate([jn, jnp.zeros((max(p - m_rows, 0), p), jn.dtype)]) if m_rows < p else jn
-    # The SVD of Jn through a Householder QR (Golub & Van Loan 2013, sec. 5.4.5): the singular
-    # values and right vectors of the P x P factor R are those of Jn to working precision, and
-    # the QR of a tall matrix costs a fraction of its SVD with U (about 1/4 at 100,000 x 4)
-    leverages = None
     if gram:  # Jn^T Jn is P x P whatever the rows: no padding needed
-        q, r_factor = cholesky_qr2(jn)
-        sv, vt = jacobi_svd(r_factor, unrolled=True)
+        q, r_factor, w = cholesky_qr2(jn, inverse=True)
+        # a zero pivot of an identified column: R is singular, exactly (a zero row)
+        singular = jnp.any(identified & (jnp.diagonal(r_factor) == 0))
+        # the singular values of R, as those of R^T (whose Jacobi sweeps converge a sweep sooner:
+        # 4-5 against 5-6 on the per-texel benchmark); a singular R's are not needed (cond = inf),
+        # and took 11-13 sweeps, which under vmap every table of its batch waits for
+        sv = singular_values(jnp.where(singular, jnp.eye(p, dtype=jn.dtype), r_factor.T))
+        # unsorted: the unidentified columns of R are exactly 0 and stay so in the sweeps, and the
+        # identified block's n_id values are positive where it is not singular
+        positive = sv > 0
+        singular = (n_id > 0) & (singular | (jnp.sum(positive) != n_id))
+        s_min = jnp.min(jnp.where(positive, sv, jnp.inf))
+        s_max = jnp.max(sv)
+        # (Jn^T Jn)^+ = R^-1 R^-T on the identified block
+        bread = matmul(w, w.T)
         # the squared row norms of the orthonormal Q: the leverages to the rounding unit (those of
         # U = Jn V S^-1 lose digits to cancellation where a leverage is near 1)
-        leverages = jnp.sum(q * q, axis=1)
-    elif lapack:
-        _, sv, vt = jnp.linalg.svd(jnp.linalg.qr(jn_rows, mode="r"))
+        leverages = sum(q[:, k] * q[:, k] for k in range(p))
     else:
-        sv, vt = thin_svd(jn_rows)
-    keep = jnp.arange(p) < n_id  # the identified block's singular triplets
-    s_min = jnp.min(jnp.where(keep, sv, jnp.inf))
-    cond = jnp.where((n_id > 0) & (s_min > 0), sv[0] / jnp.where(s_min > 0, s_min, 1.0), jnp.inf)
-    inv_s2 = jnp.where(keep & (sv > 0), 1.0 / jnp.where(sv > 0, sv * sv, 1.0), 0.0)
-    bread = (vt.T * inv_s2) @ vt
-    singular = (n_id > 0) & ~(s_min > 0)
+        # The SVD of Jn through a Householder QR (Golub & Van Loan 2013, sec. 5.4.5): the singular
+        # values and right vectors of the P x P factor R are those of Jn to working precision, and
+        # the QR of a tall matrix costs a fraction of its SVD with U (about 1/4 at 100,000 x 4)
+        if lapack:
+            _, sv, vt = jnp.linalg.svd(jnp.linalg.qr(jn_rows, mode="r"))
+        else:
+            sv, vt = thin_svd(jn_rows)
+        keep = jnp.arange(p) < n_id  # the identified block's singular values (zeros sort last)
+        s_min, s_max = jnp.min(jnp.where(keep, sv, jnp.inf)), sv[0]
+        inv_s2 = jnp.where(keep & (sv > 0), 1.0 / jnp.where(sv > 0, sv * sv, 1.0), 0.0)
+        bread = (vt.T * inv_s2) @ vt
+        singular = (n_id > 0) & ~(s_min > 0)
+    ok = (n_id > 0) & ~singular
+    cond = jnp.where(ok, s_max / jnp.where(ok, s_min, 1.0), jnp.inf)
 
     def robust_cov():
-        return hc3_sandwich(jn, r, (vt, inv_s2), xp=jnp, leverages=leverages)
+        if gram:
+            return hc3_sandwich(jn, r, xp=jnp, leverages=leverages, bread=bread)
+        return hc3_sandwich(jn, r, (vt, inv_s2), xp=jnp)
 
     if isinstance(kind, str):
-        cov_n = jnp.sum(r * r) / dof * bread if kind == "gauss-newton" else robust_cov()
+        cov_n = rr / dof * bread if kind == "gauss-newton" else robust_cov()
     else:  # a traced flag: one program serves both kinds
-        cov_n = jnp.where(kind, robust_cov(), jnp.sum(r * r) / dof * bread)
+        cov_n = jnp.where(kind, robust_cov(), rr / dof * bread)
     both = identified[:, None] & identified[None, :]
     cov_n = jnp.where(singular & both, jnp.inf, cov_n)
     cov = jnp.where(both, cov_n / jnp.outer(norms_safe, norms_safe), 0.0)
@@ -207,12 +237,17 @@ def gauss_newton_stats(
         condition_number=cond,
         identified=identified,
         dof=dof,
-        s2=jnp.sum(r * r) / dof,
+        s2=rr / dof,
     )
 
 
 def hc3_sandwich(
-    j: Any, r: Any, svd: tuple[Any, Any] | None = None, xp: Any = None, leverages: Any = None
+    j: Any,
+    r: Any,
+    svd: tuple[Any, Any] | None = None,
+    xp: Any = None,
+    leverages: Any = None,
+    bread: Any = None,
 ) -> Any:
     """The HC3 sandwich ``(J^T J)^-1 (sum_g s_g s_g^T) (J^T J)^-1`` of residuals ``r`` and their
     Jacobian ``j`` (both weighted, ``sqrt(w) r`` and ``sqrt(w) J``), in ``xp`` (NumPy, or
@@ -229,8 +264,9 @@ def hc3_sandwich(
     ``inv_s2 = 1 / s^2`` for the singular triplets kept and 0 for those left out (a pseudo-inverse
     on the identified block); otherwise the thin SVD of ``j``, every non-zero singular value kept.
 
-    ``leverages`` (M,) (jax.numpy, ``j`` (M, P)): the ``h_i`` when the caller has them (the Gram
-    route of :func:`gauss_newton_stats`, from its orthonormal Q); the meat is then the weighted
+    ``leverages`` (M,) (jax.numpy, ``j`` (M, P)) with ``bread`` (P, P): the ``h_i`` and
+    ``(J^T J)^-1`` when the caller has them (the Gram route of :func:`gauss_newton_stats`: from its
+    orthonormal Q and ``R^-1 R^-T``; ``svd`` is then not used); the meat is then the weighted
     Gram of :func:`brdf_fit.fitting._small_linalg.gram` (weights ``r^2 / (1 - h)^2``), elementwise
     sums over the rows rather than matrix products: faster under ``vmap`` over many small tables.
 
@@ -245,12 +281,13 @@ def hc3_sandwich(
         import jax.numpy as xp
     jf = j.reshape(-1, j.shape[-1])
     rf = r.reshape(-1)
-    if svd is None:
-        _, sv, vt = xp.linalg.svd(jf, full_matrices=False)
-        inv_s2 = xp.where(sv > 0, 1.0 / xp.where(sv > 0, sv * sv, 1.0), 0.0)
-    else:
-        vt, inv_s2 = svd
-    bread = (vt.T * inv_s2) @ vt
+    if bread is None or leverages is None:
+        if svd is None:
+            _, sv, vt = xp.linalg.svd(jf, full_matrices=False)
+            inv_s2 = xp.where(sv > 0, 1.0 / xp.where(sv > 0, sv * sv, 1.0), 0.0)
+        else:
+            vt, inv_s2 = svd
+        bread = (vt.T * inv_s2) @ vt
     if leverages is None:
         us = (jf @ vt.T) * xp.sqrt(inv_s2)  # U over the kept triplets (0 in the others' columns)
         lev = xp.sum(us * us, axis=1)
@@ -259,9 +296,9 @@ def hc3_sandwich(
     # a leverage of 1 (a residual that a parameter of its own fits exactly) would divide by 0
     lev = xp.minimum(lev, 1.0 - 1e-12)
     if leverages is not None and j.ndim == 2:
-        from brdf_fit.fitting._small_linalg import gram
+        from brdf_fit.fitting._small_linalg import gram, matmul
 
-        return bread @ gram(jf, (rf / (1.0 - lev)) ** 2) @ bread
+        return matmul(matmul(bread, gram(jf, (rf / (1.0 - lev)) ** 2)), bread)
     scores = jf * (rf / (1.0 - lev))[:, None]
     if j.ndim == 3:
         scores = scores.reshape(j.shape).sum(axis=1)

@@ -28,7 +28,9 @@ LAPACK stays the faster choice for a batch of many tables
   ``Q1`` is orthonormal only to that; the second pass, on a ``Q1`` of condition near 1, restores
   a backward-stable ``R`` as long as ``cond(A)^2 eps`` is well below 1 (Yamamoto et al. 2015): a
   caller uses it only where it checks the condition number it returns
-  (:func:`brdf_fit.fitting.gauss_newton_stats` with ``gram=True``).
+  (:func:`brdf_fit.fitting.gauss_newton_stats` with ``gram=True``, which takes ``R^-1`` from the
+  two passes, ``cholesky_qr2(inverse=True)``, and of the SVD of ``R`` only its values,
+  :func:`singular_values`).
 
 References
 ----------
@@ -56,9 +58,12 @@ __all__ = [
     "gram_svd",
     "householder_r",
     "jacobi_svd",
+    "matmul",
+    "singular_values",
     "sums",
     "thin_svd",
     "upper_inverse",
+    "upper_product",
 ]
 
 #: Sweeps of the one-sided Jacobi method at most; it converges quadratically, in 5-10 sweeps to
@@ -103,14 +108,20 @@ def _pairs(p: int) -> tuple[np.ndarray, np.ndarray]:
     return ij[:, 0], ij[:, 1]
 
 
-def jacobi_svd(r: jax.Array, unrolled: bool = False) -> tuple[jax.Array, jax.Array]:
+def jacobi_svd(
+    r: jax.Array, unrolled: bool = False, vectors: bool = True, order: bool = True
+) -> tuple[jax.Array, jax.Array | None]:
     """``(s, vt)`` of a square ``r`` (P, P): singular values in descending order and the right
-    singular vectors as rows, ``r = U diag(s) vt``.
+    singular vectors as rows, ``r = U diag(s) vt``; ``vt`` is None when not ``vectors``.
 
     Cyclic one-sided Jacobi: each rotation of a column pair (i, j) makes ``r_i . r_j = 0``; the
     sweeps stop when every pair is orthogonal to ``eps sqrt(|r_i|^2 |r_j|^2)`` or after
     :data:`MAX_SWEEPS`. The singular values are then the column norms, V the product of the
     rotations. Zero columns stay zero (singular value 0, sorted last).
+
+    ``vectors=False``: the singular values only (:func:`singular_values`): the same rotations,
+    without V's (with ``unrolled`` V is then not carried at all); ``order=False``: in the order
+    of the columns, not sorted.
 
     ``unrolled`` (for P up to :data:`UNROLLED_PAIRS_P`): each sweep written out entry by entry,
     the faster program under ``vmap`` over many small matrices (the batch solver's answers), but
@@ -120,7 +131,7 @@ def jacobi_svd(r: jax.Array, unrolled: bool = False) -> tuple[jax.Array, jax.Arr
     p = r.shape[-1]
     if p == 1:
         s = jnp.abs(r[0])
-        return s, jnp.ones((1, 1), r.dtype)
+        return s, jnp.ones((1, 1), r.dtype) if vectors else None
     ii, jj = _pairs(p)
     eps = jnp.finfo(r.dtype).eps
 
@@ -139,6 +150,8 @@ def jacobi_svd(r: jax.Array, unrolled: bool = False) -> tuple[jax.Array, jax.Arr
         s = jnp.where(on, c * t, 0.0)
         rel = jnp.abs(gamma) / jnp.where(scale > 0, scale, 1.0)
         off = jnp.maximum(off, jnp.where(scale > 0, rel, 0.0))
+        if vi is None:  # the singular values only: V is not accumulated
+            return comb(c, ai, -s, aj), comb(s, ai, c, aj), None, None, off
         return comb(c, ai, -s, aj), comb(s, ai, c, aj), comb(c, vi, -s, vj), comb(s, vi, c, vj), off
 
     def unfinished(state):
@@ -164,9 +177,10 @@ def jacobi_svd(r: jax.Array, unrolled: bool = False) -> tuple[jax.Array, jax.Arr
             return tuple(ac), tuple(vc), off, n + 1
 
         columns = lambda m: tuple(tuple(m[k, c] for k in range(p)) for c in range(p))  # noqa: E731
-        init = (columns(r), columns(eye), inf, jnp.asarray(0))
+        init = (columns(r), columns(eye) if vectors else (None,) * p, inf, jnp.asarray(0))
         ac, vc, _, _ = jax.lax.while_loop(unfinished, sweep_entries, init)
-        a, v = (jnp.stack([jnp.stack(col) for col in cols], axis=1) for cols in (ac, vc))
+        a = jnp.stack([jnp.stack(col) for col in ac], axis=1)
+        v = jnp.stack([jnp.stack(col) for col in vc], axis=1) if vectors else None
     else:
 
         def sweep(state):
@@ -182,9 +196,20 @@ def jacobi_svd(r: jax.Array, unrolled: bool = False) -> tuple[jax.Array, jax.Arr
             return *jax.lax.fori_loop(0, ii.size, rotate, (a, v, zero)), n + 1
 
         a, v, _, _ = jax.lax.while_loop(unfinished, sweep, (r, eye, inf, jnp.asarray(0)))
-    s = jnp.sqrt(jnp.sum(a * a, axis=0))
-    order = jnp.argsort(-s)
-    return s[order], v[:, order].T
+    s = jnp.sqrt(jnp.sum(a * a, axis=0))  # the column norms
+    if not order:
+        return s, v.T if vectors else None
+    idx = jnp.argsort(-s)
+    return s[idx], v[:, idx].T if vectors else None
+
+
+def singular_values(r: jax.Array) -> jax.Array:
+    """The singular values (P,) of a square ``r`` in no particular order (the column norms after
+    the sweeps; a caller that wants the largest and smallest takes ``max`` and ``min``: a sort is
+    an operation of its own under ``vmap``): :func:`jacobi_svd` without the vectors, its sweeps
+    written out for P up to :data:`UNROLLED_PAIRS_P`. Each to its backward-stable accuracy, about
+    ``eps`` times the largest (Demmel & Veselić 1992); a zero column of ``r`` stays a zero."""
+    return jacobi_svd(r, unrolled=True, vectors=False, order=False)[0]
 
 
 def _comb(a: jax.Array, x: jax.Array, b: jax.Array, y: jax.Array) -> jax.Array:
@@ -264,22 +289,54 @@ def upper_inverse(r: jax.Array) -> jax.Array:
     return jnp.stack([jnp.stack(row) for row in w])
 
 
-def cholesky_qr2(a: jax.Array) -> tuple[jax.Array, jax.Array]:
+def cholesky_qr2(a: jax.Array, inverse: bool = False) -> tuple[jax.Array, ...]:
     """``(q, r)`` with ``a = q r`` for ``a`` (M, P) by CholeskyQR2 (module docstring): R1 of the
     Gram of ``a``, then R2 of the Gram of ``Q1 = a R1^-1``; ``r = R2 R1`` (P, P) and
     ``q = Q1 R2^-1`` (M, P), orthonormal to working precision where ``cond(a)^2 eps`` is well below
     1. A zero or dependent column gives a zero row of R1 (:func:`cholesky_upper`) and zero columns
-    of ``Q1`` and ``q`` (:func:`upper_inverse`), so ``r`` keeps that zero row."""
+    of ``Q1`` and ``q`` (:func:`upper_inverse`), so ``r`` keeps that zero row.
 
-    def times_upper(x, r):  # x R^-1 column by column, written out: fused into the reductions
-        w = upper_inverse(r)
+    ``inverse``: ``(q, r, w)`` with ``w = R1^-1 R2^-1 = r^-1`` (P, P), the product of the two
+    inverses the passes apply (no third one): upper triangular, with zero rows and columns at the
+    zero pivots (the inverse of the block of the others, as :func:`upper_inverse`)."""
+
+    def times_upper(x, w):  # x R^-1 column by column, written out: fused into the reductions
         return jnp.stack([sum(x[:, i] * w[i, j] for i in range(j + 1)) for j in range(p)], axis=1)
 
     p = a.shape[-1]
     r1 = cholesky_upper(gram(a))
-    q1 = times_upper(a, r1)
+    w1 = upper_inverse(r1)
+    q1 = times_upper(a, w1)
     r2 = cholesky_upper(gram(q1))
-    return times_upper(q1, r2), r2 @ r1
+    w2 = upper_inverse(r2)
+    q = times_upper(q1, w2)
+    if inverse:
+        return q, upper_product(r2, r1), upper_product(w1, w2)
+    return q, upper_product(r2, r1)
+
+
+def matmul(x: jax.Array, y: jax.Array) -> jax.Array:
+    """``x @ y`` of small (P, K) and (K, Q) matrices written out entry by entry: under ``vmap``
+    over many tables one vector operation per term (XLA's batched dot of 2,048 4 x 4 products
+    took 3-4 times as long on CPU)."""
+    zero = jnp.zeros((), x.dtype)
+    rows = [
+        [sum((x[i, k] * y[k, j] for k in range(x.shape[1])), start=zero) for j in range(y.shape[1])]
+        for i in range(x.shape[0])
+    ]
+    return jnp.stack([jnp.stack(row) for row in rows])
+
+
+def upper_product(x: jax.Array, y: jax.Array) -> jax.Array:
+    """``x @ y`` of two upper-triangular (P, P), written out over their ``P (P + 1) (P + 2) / 6``
+    non-zero terms (under ``vmap`` one vector operation each over the batch)."""
+    p = x.shape[-1]
+    zero = jnp.zeros((), x.dtype)
+    rows = [
+        [sum((x[i, k] * y[k, j] for k in range(i, j + 1)), start=zero) if j >= i else zero for j in range(p)]
+        for i in range(p)
+    ]
+    return jnp.stack([jnp.stack(row) for row in rows])
 
 
 def gram_svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
