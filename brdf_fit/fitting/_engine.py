@@ -231,16 +231,20 @@ def diagnose(
     # (small_linalg.sums): XLA's CPU loops vectorise along the minor axis, and one of size C = 1
     # left the log residuals' log1p a scalar loop; a jnp.sum over the samples goes to YNNPACK
     # with its summand written out first. (Under vmap over 2,048 tables of 64 samples the
-    # diagnosis took 8-15 ms so, 2-3 ms now, most of it the residuals and Jacobian.)
+    # diagnosis took 8-15 ms so, 2-3 ms now, most of it the residuals and Jacobian.) The sum of
+    # the log residuals is the exception: inside that reduction their two log1p made it the
+    # program's longest operation (1.5 ms); written out first (a loop of its own, 1.0 ms, which
+    # XLA runs beside the covariance's), then summed, the answer's program took 1 ms less.
     valid_m, f_m, y_m = flat(valid[:, None]), f.reshape(-1), data.y.reshape(-1)
     log_r = jnp.where(valid_m, log_difference(f_m, y_m, flat(geom.cos_i[:, None])), 0.0)
     diff = jnp.where(valid_m, f_m - y_m, 0.0)
     y_valid = jnp.where(valid_m, y_m, 0.0)
     spec_part = jnp.abs(b[:, None] * ks)
     diff_part = jnp.abs(a[:, None] * kd)
-    rr, ll, dd, yy, s_spec, s_all = sums(
-        [r * r, log_r * log_r, diff * diff, y_valid * y_valid, flat(spec_part), flat(spec_part + diff_part)]
+    rr, dd, yy, s_spec, s_all = sums(
+        [r * r, diff * diff, y_valid * y_valid, flat(spec_part), flat(spec_part + diff_part)]
     )
+    ll = jnp.sum(log_r * log_r)
     x = beckmann_exponent(geom.tan2_h, m)
     # the lobe above a tenth of the diffuse term in some channel (written out over the channels)
     above = [spec_part[:, c] > 0.1 * diff_part[:, c] for c in range(spec.n_channels)]
