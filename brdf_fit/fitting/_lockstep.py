@@ -387,11 +387,10 @@ def _plan(
     rows: np.ndarray, chunk: int, small: int = SMALL_CHUNK, full_from: int | None = None
 ) -> list[tuple[np.ndarray, int]]:
     """``rows`` cut into ``(indices, size)`` calls of two compiled sizes: full chunks while more
-    than ``full_from`` rows are left (default: ``chunk // 2``: a small chunk's row-step costs
-    little more than a full one's, a half-empty chunk's twice), chunks of ``small`` for the last
+    than ``full_from`` rows are left (default: ``chunk // 8``), chunks of ``small`` for the last
     few (one compilation per size, whatever the number of rows; a row's answer does not depend on
     the size of the batch it came in)."""
-    full_from = chunk // 2 if full_from is None else full_from
+    full_from = chunk // 8 if full_from is None else full_from
     out = []
     k = 0
     while k < rows.size:
@@ -462,7 +461,10 @@ def solve_rows(
     pending = pending[~state.terminate & (state.num_steps < max_steps)]
     while pending.size:
         calls = []  # the chunks of a pass, dispatched before any is read
-        for k, (idx, size) in enumerate(_plan(pending, chunk)):
+        # a full chunk only while at least half full: a step of the small chunk's rows costs
+        # little more than of a full chunk's (64 rows of 64 samples: 1.14 against 0.96 us a
+        # row), a half-empty full chunk's twice
+        for k, (idx, size) in enumerate(_plan(pending, chunk, full_from=chunk // 2)):
             sel, place, data = gather(idx, size, k)
             steps = np.int32(SEGMENT_STEPS if size == chunk else SMALL_STEPS)
             carry = place(jax.tree_util.tree_map(lambda v: v[sel], state))  # noqa: B023
@@ -642,7 +644,7 @@ def _by_tables(program, per_table, rows_all, tables, geom, free_user, fixed_vals
     size (at most :data:`CHUNK_VALUES` values each); NumPy outputs in the order of ``tables``."""
     y, sqrt_w = rows_all
     chunk = max(SMALL_TABLES, CHUNK_VALUES // (y.shape[1] * y.shape[2]))
-    parts = []
+    parts: list = []
     for part, size in _plan(np.arange(tables.size), chunk, SMALL_TABLES):
         sel = np.concatenate([part, np.repeat(part[-1:], size - part.size)])
         t = tables[sel]
@@ -653,7 +655,8 @@ def _by_tables(program, per_table, rows_all, tables, geom, free_user, fixed_vals
             fixed=np.broadcast_to(fixed_vals, (size, fixed_vals.size)),
         )
         out = program(*(v[sel] for v in per_table), geom, rows, *(np.asarray(e) for e in extra))
-        parts.append(jax.tree_util.tree_map(lambda v: np.asarray(v)[: part.size], out))  # noqa: B023
+        parts.append((part.size, out))  # all dispatched before any is read
+    parts = [jax.tree_util.tree_map(lambda v: np.asarray(v)[:n], out) for n, out in parts]  # noqa: B023
     return jax.tree_util.tree_map(lambda *vs: np.concatenate(vs), *parts)
 
 
