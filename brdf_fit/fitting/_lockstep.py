@@ -271,11 +271,12 @@ def _queue_of(solver, steps_of):
     ``slots`` rows advance together :data:`QUEUE_STEPS` steps at a time; after each such segment
     the rows that have stopped (their own tests, or ``cap`` steps) write their answer out and their
     slots take the next rows not yet started (a cumulative sum over the free slots and a gather),
-    all inside one ``while_loop``: one dispatch for the whole batch, and every step of a full
-    slot set is a step some row needs. Once no row is left to start and fewer than
-    :data:`QUEUE_HANDOVER` of the slots are busy, the program writes the busy rows' state out
-    and stops; the caller finishes them in small chunks (:func:`solve_rows`). A row's iterates
-    depend on its own data only, whatever slot it runs in and whichever rows share the segment.
+    all inside one ``while_loop``: one dispatch for a block of thousands of rows, and every step
+    of a full slot set is a step some row needs. Once no row is left to start and at most
+    ``1 / QUEUE_HANDOVER`` of the slots are busy (:data:`QUEUE_HANDOVER`), the program writes
+    the busy rows' state out and stops; the caller finishes them in small chunks
+    (:func:`solve_rows`). A row's iterates depend on its own data only, whatever slot it runs in
+    and whichever rows share the segment.
 
     Arguments: ``u`` (R', P) starts, ``rows`` (R', ...) with R' >= R padded, ``n_rows`` = R (the
     padding is never started), ``cap`` the step limit, ``slots`` static. Returns ``(u, carry,
