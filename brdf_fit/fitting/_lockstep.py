@@ -263,6 +263,9 @@ QUEUE_CHUNKS = 2
 #: Steps the work queue's slots take between two refills (a row that stops mid-way idles for the
 #: rest of them; a refill gathers a slot's rows and scatters its answers).
 QUEUE_STEPS = 2
+#: The work queue hands its last rows over once at most 1 / QUEUE_HANDOVER of its slots are
+#: busy: a step of the slot set costs the same with one busy row as with all of them.
+QUEUE_HANDOVER = 2
 
 
 def _queue_of(solver, steps_of):
@@ -319,12 +322,9 @@ def _queue_of(solver, steps_of):
             st = _rows_where(got, jax.vmap(solver.pending_state)(u), st)
             return row, u, st, data, jnp.minimum(start + jnp.sum(free, dtype=jnp.int32), n_rows)
 
-        def busy_count(row):
-            return jnp.sum(row != empty)
-
         def more(c):
             row, start = c[0], c[4]
-            return (start < n_rows) | (busy_count(row) * QUEUE_HANDOVER > slots)
+            return (start < n_rows) | (jnp.sum(row != empty) * QUEUE_HANDOVER > slots)
 
         def body(c):
             row, u, st, data, start, out = c
@@ -340,11 +340,6 @@ def _queue_of(solver, steps_of):
         return write(out, row, row != empty, u, st)
 
     return queue
-
-
-#: The work queue hands its last rows over when fewer than 1 / QUEUE_HANDOVER of its slots are
-#: busy: a step of a full slot set costs the same with one busy row as with all of them.
-QUEUE_HANDOVER = 2
 
 
 def _rows_where(mask: jax.Array, a: Any, b: Any) -> Any:
