@@ -254,6 +254,71 @@ def test_fewer_values_than_free_parameters_is_refused_not_converged():
     assert fit(table, fixed={"n": 1.5, "m": 0.2}).params is not None  # 3 values, 2 free: a fit
 
 
+def _texel_that_prefers_n_one() -> BRDFTable:
+    """Texel 5403 of the Ceres peer's per-texel recipe (``scripts/bench_fit.py`` ``peer_texels``,
+    seed 777): 64 directions with cos theta in [0.1, 1], 2 % log-normal noise. For this noise draw
+    the least-squares optimum of the dielectric model is at no n > 1: the cost falls all the way
+    to n = 1, where F vanishes (found among the benchmark's 16,384 texels)."""
+    rng = np.random.default_rng(777)
+
+    def directions():
+        c, ph = rng.uniform(0.1, 1.0, 64), rng.uniform(0.0, 2 * np.pi, 64)
+        sn = np.sqrt(1 - c * c)
+        return np.stack([sn * np.cos(ph), sn * np.sin(ph), c], axis=1)
+
+    wi, wo = directions(), directions()
+    lo, hi = np.array([0.1, 1.3, 0.05, 0.2]), np.array([0.5, 2.0, 0.5, 0.9])
+    t = (lo + (hi - lo) * rng.random((16384, 4)))[5403]
+    noise = rng.standard_normal((16384, 64))[5403]
+    f = np.asarray(bf.evaluate(bf.CookTorrance(m=t[0], n=t[1], kd=[t[2]], ks=[t[3]]), wi, wo))[:, 0]
+    return BRDFTable(wi=wi, wo=wo, values=(f * np.exp(0.02 * noise))[:, None], channels=("Y",))
+
+
+def _limit_fit_cost(table: BRDFTable) -> float:
+    """The least-squares cost of the n -> 1 limit of the model, written independently: the exact
+    Fresnel term's expansion ``F(c, 1 + eps) -> F0 phi(c)``, ``phi(c) = 1 / (2 c^4) + 2 (1 - 1 /
+    (2 c^2))^2`` (from the Fresnel formulae, Born & Wolf 1999, Sec. 1.5.2), times the lobe of F = 1,
+    plus the diffuse term; fitted in (log m, log kd, log A), ``A = ks F0``, by SciPy."""
+    from scipy.optimize import least_squares
+
+    wi, wo, y = table.wi, table.wo, table.values[:, 0]
+    h = (wi + wo) / np.linalg.norm(wi + wo, axis=1, keepdims=True)
+    c = np.sum(wo * h, axis=1)
+    phi = 1 / (2 * c**4) + 2 * (1 - 1 / (2 * c**2)) ** 2
+
+    def residuals(x):
+        m, kd, a = np.exp(x)
+        lobe = np.asarray(bf.evaluate(bf.CookTorrance(m=m, kd=[0.0], ks=[1.0], fresnel="none"), wi, wo))[:, 0]
+        diffuse = np.asarray(bf.evaluate(bf.CookTorrance(m=m, kd=[kd], ks=[0.0], n=1.5), wi, wo))[:, 0]
+        return diffuse + a * phi * lobe - y
+
+    best = least_squares(residuals, np.log([0.13, 0.4, 1e-3]), method="lm", xtol=1e-14, ftol=1e-14)
+    return float(best.cost)
+
+
+def test_data_that_prefer_a_vanishing_fresnel_term_converge_at_n_one():
+    # the mirror of the n -> infinity case: ks grows like 1 / F0 as n -> 1, down a curved valley
+    # that the steps walk until the arithmetic no longer resolves n - 1; there the fit must stop
+    # as converged, at the cost of the limit model (an independent optimum), and say that only
+    # ks F0 is determined, not stagnate into a failure that a worse start's answer would beat
+    table = _texel_that_prefers_n_one()
+    eps = 1e-6  # the expansion the limit model uses, against the exact Fresnel term
+    c = np.linspace(0.1, 1.0, 10)
+    f0 = (eps / (2 + eps)) ** 2
+    phi = 1 / (2 * c**4) + 2 * (1 - 1 / (2 * c**2)) ** 2
+    np.testing.assert_allclose(np.asarray(bf.physics.fresnel_exact(c, 1.0, 1.0 + eps)) / f0, phi, rtol=1e-3)
+    limit = _limit_fit_cost(table)
+    for r in (fit(table, loss="l2"), fit(table, loss="l2", init={"m": 0.1, "n": 1.5, "kd": 0.4, "ks": 0.5})):
+        assert r.status == "converged" and r.params.n - 1.0 <= 1e-4
+        assert "n_at_one" in r.warning_codes and "n_ks_tradeoff" not in r.warning_codes
+        assert limit * (1 - 1e-9) <= r.cost <= limit * (1 + 1e-5)
+        ks_f0 = r.params.ks[0] * ((r.params.n - 1.0) / (r.params.n + 1.0)) ** 2
+        assert f"ks F0 = {ks_f0:.3g}" in str(r.warnings[r.warning_codes.index("n_at_one")])
+    batch = bf.fit_batch([table, _texel_that_prefers_n_one()], loss="l2")  # the fast path's test too
+    assert list(batch.status) == ["converged"] * 2
+    assert all("n_at_one" in [w.code for w in ws] for ws in batch.warnings)
+
+
 def test_more_starts_than_grid_points_is_refused(glossy):
     _, table = glossy
     from brdf_fit.fitting._starts import DEFAULT_M_GRID, DEFAULT_N_GRID

@@ -49,6 +49,7 @@ from brdf_fit.fitting._solvers import SUCCESS
 from brdf_fit.fitting._warnings import (
     DIELECTRIC_N_MAX,
     HIGH_CORRELATION,
+    N_AT_ONE,
     OPTICAL_UNBOUNDED,
     TRADEOFF_CORRELATION,
     FitWarning,
@@ -337,8 +338,10 @@ def _plain_tables(res: engine.TableFit, setup: FitSetup, warnings: bool = False)
     if setup.spec.fresnel == "conductor":
         return np.zeros(b, bool)  # its trade-off test is left to the per-table report
     ok &= np.asarray(m.specular_share) >= 1e-4
-    # n_implausible and n_unbounded
+    # n_implausible and n_unbounded; n_at_one
     ok &= ~free_user[1] | (a.theta[:, 1] <= min(DIELECTRIC_N_MAX, OPTICAL_UNBOUNDED))
+    if setup.spec.fresnel == "exact":
+        ok &= ~free_user[1] | (a.theta[:, 1] - 1.0 > N_AT_ONE)
     ok &= ~free_user[0] | (np.asarray(m.lobe_samples) >= 3)
     # n_ks_tradeoff and high_correlation: a pair of identified parameters correlated beyond the
     # lower threshold, one of them with a relative standard error above the smaller limit

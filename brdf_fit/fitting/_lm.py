@@ -83,6 +83,9 @@ FTOL_FACTOR = 0.01
 MAX_STEP = 2.0
 #: Gain ratio above which a step is accepted (MINPACK's ``1e-4``).
 ACCEPT_RATIO = 1e-4
+#: Margin over the bound of the rounding error of the cost's slope along the ``n -> 1`` valley
+#: (:meth:`FusedLevenbergMarquardt._n_to_one`).
+N_ROUNDING = 4.0
 
 
 def normal_equations(
@@ -224,6 +227,9 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
     #: entries that are ``log`` of a quantity whose limit ``+inf`` the model reaches smoothly
     #: (n, a conductor's k: F -> 1), so that a fit can run away towards it
     upper_limits: tuple[int, ...] = eqx.field(static=True, default=())
+    #: whether n's lower limit ``n -> 1`` makes F vanish (the exact dielectric Fresnel), so that a
+    #: fit can run down the valley where ks grows like ``1 / F0`` (:meth:`_at_bound`)
+    vanishing_fresnel: bool = eqx.field(static=True, default=False)
     norm: Callable[[PyTree], jax.Array] = eqx.field(static=True, default=optx.max_norm)
     #: steps after which the solve stops with ``nonlinear_max_steps_reached`` (an array, traced:
     #: one compiled program serves every cap; None: optimistix's ``max_steps`` alone).
@@ -283,7 +289,7 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
             pending=jnp.array(False),
         )
 
-    def _at_bound(self, a, g, cost):
+    def _at_bound(self, a, g, cost, y):
         """The entries the steps and tests leave where they are, heading for a limit:
 
         - a kd or ks whose removal changes the cost by at most 1e-6 of it (the test of
@@ -298,16 +304,60 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
           in ``u`` never passes the tests there: the column's scale falls like ``v`` and its
           step grows like ``1/v``, so such a fit would wander on the plateau until ``max_steps``
           (a table whose data prefer F = 1 everywhere, reached at n ~ 1e4..1e15).
+        - a dielectric's n on its way to ``1`` with at most ``FTOL_FACTOR * rtol`` of the cost left
+          to gain there (:meth:`_n_to_one`).
         """
         p = g.shape[-1]
         idx = jnp.arange(p)
         removal = -g + 0.5 * jnp.diagonal(a)
         lower = (idx >= self.first_bounded) & (removal <= 1e-6 * cost + 1e-30)
-        if not self.upper_limits:
-            return lower
-        to_limit = -(g + 0.5 * jnp.diagonal(a))
-        runaway = (g < 0) & (to_limit >= 0) & (to_limit <= FTOL_FACTOR * self.rtol * cost + 1e-30)
-        return lower | (jnp.isin(idx, jnp.array(self.upper_limits)) & runaway)
+        if self.upper_limits:
+            to_limit = -(g + 0.5 * jnp.diagonal(a))
+            runaway = (g < 0) & (to_limit >= 0) & (to_limit <= FTOL_FACTOR * self.rtol * cost + 1e-30)
+            lower = lower | (jnp.isin(idx, jnp.array(self.upper_limits)) & runaway)
+        if self.vanishing_fresnel:
+            lower = lower | ((idx == 1) & self._n_to_one(a, g, cost, y))
+        return lower
+
+    def _n_to_one(self, a, g, cost, y):
+        """Whether n runs to its limit 1 with no more of the cost left to gain on the way than the
+        ``ftol`` test allows, or than the arithmetic resolves.
+
+        As ``eps = n - 1 -> 0`` the exact Fresnel term vanishes with a fixed angular shape:
+        ``F(c, 1 + eps) = F0 (phi(c) + O(eps / c^2))`` with ``F0 = (eps / (2 + eps))^2`` and
+        ``phi(c) = 1 / (2 c^4) + 2 (1 - 1 / (2 c^2))^2`` (the Fresnel formulae of Born & Wolf
+        1999, "Principles of Optics", 7th ed., Sec. 1.5.2, expanded about ``n = 1``). Data whose
+        lobe rises towards grazing angles more steeply than any index makes it pull the fit down
+        a valley on which ``w = log(ks F0)`` stays put while ``ks -> inf``; in ``u`` (``log eps``,
+        ``log ks``) the valley is curved, and Levenberg-Marquardt walks down it in many short
+        steps. At fixed ``w`` the model is smooth in ``eps``, so, as for ``v`` at n's upper
+        limit, the quadratic model in ``eps`` predicts the change of jumping to ``eps = 0`` as
+        ``-g_d + A_d / 2``, with ``g_d`` and ``A_d`` the slope and curvature of the cost along the
+        valley's direction ``d`` in ``u`` (``+1`` in ``log eps``, ``-d log F0 / d log eps =
+        -4 / (2 + eps)`` in each ``log ks``). n is then held where it is; ks carries the lobe's
+        strength at that n, and the rest converges.
+
+        The model computes F from ``n = 1 + eps``, whose ``eps`` carries a relative rounding error
+        ``delta = ulp / eps``, and so does n's Jacobian column; ``g_n = sum_i r_i J_in`` is then
+        uncertain by up to ``delta sum_i |r_i J_in| <= delta |r| |J_n| = delta sqrt(2 cost A_nn)``
+        (Cauchy-Schwarz), and ``g_d`` with it (measured: ``g_d`` falls like ``eps`` down to
+        ``eps ~ 1e-8``, then stays put while the steps stagnate). A change of the cost below that
+        resolution, either way, counts as none: the fit stops where the arithmetic can no longer
+        tell the rest of the way from rounding. In float64 that is at ``eps`` of 1e-8 to 1e-6,
+        with up to a few 1e-6 of the cost left on the way (measured against fits in ``eps`` with
+        the bound ``eps >= 0`` on the 11 of the per-texel benchmark's 16,384 tables that run
+        there: 4e-7 to 4e-6).
+        """
+        c = self.channels
+        ks = slice(2 + c, 2 + 2 * c)
+        eps = jnp.exp(y[1])
+        s = 4.0 / (2.0 + eps)
+        g_d = g[1] - s * jnp.sum(g[ks])
+        a_d = a[1, 1] - 2.0 * s * jnp.sum(a[1, ks]) + s * s * jnp.sum(a[ks, ks])
+        to_one = g_d - 0.5 * a_d
+        resolution = jnp.finfo(y.dtype).eps / eps * jnp.sqrt(2.0 * cost * jnp.maximum(a[1, 1], 0.0))
+        enough = jnp.maximum(FTOL_FACTOR * self.rtol * cost, N_ROUNDING * resolution) + 1e-30
+        return (g_d > 0) & (jnp.abs(to_one) <= enough)
 
     def _tests(self, a, g, cost, y):
         """MINPACK's ``(ftol, xtol, gtol)`` tests at a point, and whether it is near a minimum.
@@ -320,7 +370,7 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         p = y.shape[-1]
         tiny = jnp.finfo(y.dtype).tiny
         diag = jnp.diagonal(a)
-        live = (diag > 0) & ~self._at_bound(a, g, cost)
+        live = (diag > 0) & ~self._at_bound(a, g, cost, y)
         gn_matrix = jnp.where(live[:, None] & live[None, :], a, jnp.eye(p, dtype=y.dtype))
         gn_step, gn_ok = solve_normal(gn_matrix, -jnp.where(live, g, 0.0), self.channels)
         gn_step = jnp.where(live, gn_step, 0.0)
@@ -372,7 +422,7 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         ``delta = 0`` from a pending state, which has no active column)."""
         p = y.shape[-1]
         # held parameters have zero columns; those heading for a bound stay where they are
-        active = (state.scale > 0) & ~self._at_bound(state.a, state.g, state.cost)
+        active = (state.scale > 0) & ~self._at_bound(state.a, state.g, state.cost, y)
         both = active[:, None] & active[None, :]
         # Marquardt's scaling by the current diagonal (a column that vanished here falls back
         # to its largest value so far, so that the damped system stays regular)
@@ -460,6 +510,7 @@ def fused_lm(spec: ModelSpec, rtol: float, atol: float, step_cap: Any = None) ->
         normal=_Normal(spec),
         channels=spec.n_channels,
         upper_limits=upper,
+        vanishing_fresnel=spec.fresnel == "exact",
         step_cap=step_cap,
     )
 

@@ -25,6 +25,8 @@ Named warnings (codes, :class:`FitWarning`):
   than half of the fitted lobe's slope variance, ``m < a / 2`` (derivation and references in
   :mod:`brdf_fit.physics`: at normal incidence the reflected lobe's RMS angular width ``2 m``
   against the aperture's RMS angular radius ``a / sqrt 2``, for the intrinsic m).
+- ``n_at_one``: a dielectric's n (exact Fresnel) ran to 1, where F vanishes and ks grows to keep
+  ``ks F0`` (:data:`N_AT_ONE`): neither is the material's, their product carries the lobe.
 - ``n_implausible``: a dielectric's fitted n above :data:`DIELECTRIC_N_MAX`, which no dielectric
   reaches in the visible: the misfit, not the material, sets it.
 - ``at_bound``: parameters held at the bound 0 (kd or ks of a channel) by the active set.
@@ -65,6 +67,11 @@ HIGH_CORRELATION = 0.99
 #: An n (or a conductor's k) at least this large has run to the limit F -> 1 (no material's is
 #: within orders of magnitude of it; the solver stops it there, :mod:`brdf_fit.fitting`).
 OPTICAL_UNBOUNDED = 1e3
+#: A dielectric's n with ``n - 1`` at most this has run to the limit ``n -> 1`` where the exact
+#: Fresnel term vanishes like ``F0 = ((n - 1) / (n + 1))^2`` and ks grows like ``1 / F0`` (the
+#: solver stops it there once the arithmetic no longer resolves the rest of the way, near
+#: ``n - 1 ~ 1e-8``; air's index is 1.0003).
+N_AT_ONE = 1e-4
 #: The largest refractive index of a dielectric in the visible, about: rutile (TiO2) 2.9 at 550 nm
 #: (DeVore 1951, JOSA 41(6)), diamond 2.42; an n above it from a dielectric Fresnel fit is the
 #: model's, not the material's (``n_implausible``).
@@ -102,6 +109,7 @@ UNDETERMINED_BY = {
     "n_ks_tradeoff": ("n", "k"),
     "n_implausible": ("n",),
     "n_unbounded": ("n", "k"),
+    "n_at_one": ("n",),
     "m_not_identified": ("m",),
     "n_not_identified": ("n",),
     "k_not_identified": ("k",),
@@ -204,6 +212,20 @@ def identifiability_warnings(
                 "value fits nearly as well and the value and its standard error say nothing about the "
                 "material. Fix n if it is known (fixed={'n': 1.5}, or --fix n=1.5), or fit with "
                 "fresnel='none'",
+            )
+        )
+    elif fresnel == "exact" and free[1] and theta[1] - 1.0 <= N_AT_ONE:
+        f0 = ((theta[1] - 1.0) / (theta[1] + 1.0)) ** 2
+        out.append(
+            FitWarning(
+                "n_at_one",
+                f"n ran to 1, where the Fresnel term vanishes (n - 1 = {theta[1] - 1.0:.2g}), with ks "
+                f"growing to keep ks F0 = {', '.join(f'{theta[i] * f0:.3g}' for i in ks_idx)} (F0: the "
+                "reflectance at normal incidence): the data want a lobe that rises towards grazing "
+                "angles more steeply than the Fresnel term of any index makes it, so n and ks are "
+                "the model's, not the material's, and only their product ks F0 is determined. Fix n "
+                "if it is known (fixed={'n': 1.5}, or --fix n=1.5)",
+                subject="n",
             )
         )
     elif conductor:
