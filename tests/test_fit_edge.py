@@ -311,7 +311,7 @@ def test_data_that_prefer_a_vanishing_fresnel_term_converge_at_n_one():
     for r in (fit(table, loss="l2"), fit(table, loss="l2", init={"m": 0.1, "n": 1.5, "kd": 0.4, "ks": 0.5})):
         assert r.status == "converged" and r.params.n - 1.0 <= 1e-4
         assert "n_at_one" in r.warning_codes and "n_ks_tradeoff" not in r.warning_codes
-        assert limit * (1 - 1e-9) <= r.cost <= limit * (1 + 1e-5)
+        assert limit * (1 - 1e-9) <= r.cost <= limit * (1 + 1e-7)  # measured: 5e-9 above it
         ks_f0 = r.params.ks[0] * ((r.params.n - 1.0) / (r.params.n + 1.0)) ** 2
         assert f"ks F0 = {ks_f0:.3g}" in str(r.warnings[r.warning_codes.index("n_at_one")])
     batch = bf.fit_batch([table, _texel_that_prefers_n_one()], loss="l2")  # the fast path's test too

@@ -343,10 +343,10 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         (Cauchy-Schwarz), and ``g_d`` with it (measured: ``g_d`` falls like ``eps`` down to
         ``eps ~ 1e-8``, then stays put while the steps stagnate). A change of the cost below that
         resolution, either way, counts as none: the fit stops where the arithmetic can no longer
-        tell the rest of the way from rounding. In float64 that is at ``eps`` of 1e-8 to 1e-6,
-        with up to a few 1e-6 of the cost left on the way (measured against fits in ``eps`` with
-        the bound ``eps >= 0`` on the 11 of the per-texel benchmark's 16,384 tables that run
-        there: 4e-7 to 4e-6).
+        tell the rest of the way from rounding. Measured on the 11 of the per-texel benchmark's
+        16,384 tables that run there: they stop at ``eps`` of 3e-7 to 1.4e-6, with 6e-9 to 4e-7
+        of the cost left on the way (against the limit model ``F0 phi(c)`` fitted on its own,
+        ``tests/test_fit_edge.py``).
         """
         c = self.channels
         ks = slice(2 + c, 2 + 2 * c)

@@ -70,7 +70,7 @@ OPTICAL_UNBOUNDED = 1e3
 #: A dielectric's n with ``n - 1`` at most this has run to the limit ``n -> 1`` where the exact
 #: Fresnel term vanishes like ``F0 = ((n - 1) / (n + 1))^2`` and ks grows like ``1 / F0`` (the
 #: solver stops it there once the arithmetic no longer resolves the rest of the way, near
-#: ``n - 1 ~ 1e-8``; air's index is 1.0003).
+#: ``n - 1`` of 1e-7 to 1e-6; air's index is 1.0003).
 N_AT_ONE = 1e-4
 #: The largest refractive index of a dielectric in the visible, about: rutile (TiO2) 2.9 at 550 nm
 #: (DeVore 1951, JOSA 41(6)), diamond 2.42; an n above it from a dielectric Fresnel fit is the
