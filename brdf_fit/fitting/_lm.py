@@ -305,7 +305,7 @@ class FusedLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
           step grows like ``1/v``, so such a fit would wander on the plateau until ``max_steps``
           (a table whose data prefer F = 1 everywhere, reached at n ~ 1e4..1e15).
         - a dielectric's n on its way to ``1`` with at most ``FTOL_FACTOR * rtol`` of the cost left
-          to gain there (:meth:`_n_to_one`).
+          to gain there, or no more than the arithmetic resolves (:meth:`_n_to_one`).
         """
         p = g.shape[-1]
         idx = jnp.arange(p)
