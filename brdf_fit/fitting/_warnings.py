@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from brdf_fit.fitting._covariance import GaussNewtonStats
+from brdf_fit.physics import r0_from_ior
 
 __all__ = [
     "CONSTRAINT_FACTOR",
@@ -215,7 +216,7 @@ def identifiability_warnings(
             )
         )
     elif fresnel == "exact" and free[1] and theta[1] - 1.0 <= N_AT_ONE:
-        f0 = ((theta[1] - 1.0) / (theta[1] + 1.0)) ** 2
+        f0 = r0_from_ior(1.0, float(theta[1]))
         out.append(
             FitWarning(
                 "n_at_one",
