@@ -274,3 +274,37 @@ def test_fits_ring_covariance_is_the_jackknife_of_its_own_refits():
     auto = bf.fit(table)
     assert auto.covariance_kind == "robust"
     assert auto.extra["residual_structure"]["T"] < clusters.STRUCTURE_Z
+
+
+def test_null_draws_on_tested_rows_have_the_law_of_fitted_noise():
+    """The structure test's null draws only the rows it tests, plus the k-vector the other rows
+    add to ``Q^T e``: their covariance must be that of ``(I - Q Q^T) e`` on those rows,
+    ``e ~ N(0, diag(d^2))``, written out here as the matrix product; the full draw too."""
+    rng = np.random.default_rng(11)
+    n, c, k, draws = 150, 2, 3, 40_000
+    q, _ = np.linalg.qr(rng.standard_normal((n * c, k)) * rng.uniform(0.1, 3.0, (n * c, 1)))
+    d = rng.uniform(0.05, 2.0, n * c)
+    m = np.eye(n * c) - q @ q.T
+    cov = m @ np.diag(d * d) @ m.T
+    rows = np.sort(rng.choice(n, 40, replace=False))
+    idx = (rows[:, None] * c + np.arange(c)).ravel()
+    for chosen, want in ((rows, cov[np.ix_(idx, idx)]), (None, cov)):
+        x = clusters._fitted_noise(q, d, n, c, chosen, draws)
+        x = x.reshape(draws, -1)
+        got = x.T @ x / draws
+        # each entry's sampling sd is sqrt((s_ii s_jj + s_ij^2) / D)
+        se = np.sqrt((np.outer(np.diag(want), np.diag(want)) + want**2) / draws)
+        assert np.max(np.abs(got - want) / se) < 5.0
+        assert np.max(np.abs(x.mean(axis=0)) / np.sqrt(np.diag(want) / draws)) < 5.0
+
+
+def test_the_null_variance_is_the_expected_sum_of_squares_of_fitted_noise():
+    """``variance_ratio``'s denominator is ``E |(I - Q Q^T) e|^2``, the trace of the fitted
+    noise's covariance (its sum written out as a matrix product here)."""
+    wi, wo, r, jac, g = _hetero_fit(1e-2, 0.02, np.random.default_rng(4))
+    st = clusters.structure_test(wi, wo, r, jac, g, np.ones_like(r, bool), False)
+    q, _ = np.linalg.qr(jac.reshape(r.size, -1))
+    d2 = (g[:, 0] * st.noise_scale[0]) ** 2
+    m = np.eye(r.size) - q @ q.T
+    want = float(np.trace(m @ np.diag(d2) @ m.T))
+    assert st.variance_ratio == pytest.approx(float(np.sum(r * r)) / want, rel=1e-9)

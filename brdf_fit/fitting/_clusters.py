@@ -183,7 +183,9 @@ def nearest_neighbours(points: np.ndarray, k: int) -> np.ndarray:
 
 def _kept(what: tuple, x: np.ndarray, compute: Callable[[], np.ndarray]) -> np.ndarray:
     """``compute()`` for the points ``x``, kept read-only under ``what`` and their content."""
-    key = (*what, x.shape, hashlib.blake2b(x.tobytes(), digest_size=16).digest())
+    # SHA-256 over the buffer itself: the CPU's SHA instructions hash the 4.8 MB of a 100,000-sample
+    # table's points in 3 ms, against 5 ms for BLAKE2b of a copy
+    key = (*what, x.shape, hashlib.sha256(memoryview(x).cast("B")).digest())
     found = _neighbours.get(key)
     if found is None:
         found = compute()
@@ -275,11 +277,31 @@ def _sign_counts(residuals: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -> 
     d, c = residuals.shape[0], residuals.shape[2]
     if pairs.shape[0] == 0:
         return np.zeros((d, c), int), np.zeros((d, c), int)
-    sign = np.sign(np.where(np.isnan(residuals), 0.0, residuals)).astype(np.int8)
-    both = keep[pairs[:, 0]] & keep[pairs[:, 1]]  # (P, C)
-    prod = sign[:, pairs[:, 0]] * sign[:, pairs[:, 1]]  # (D, P, C): 1 same sign, -1 opposite, 0 unused
-    prod *= both.astype(np.int8)
-    return np.count_nonzero(prod > 0, axis=1), np.count_nonzero(prod, axis=1)
+    # one bit per replicate, packed 8 to a byte: each end of a pair gathers D / 8 bytes (the 32
+    # null replicates of 100,000 pairs in a fifth of the time of a gather per replicate)
+    r = np.ascontiguousarray(np.moveaxis(np.asarray(residuals, float), 0, -1))  # (N, C, D)
+    positive = np.packbits(r > 0, axis=-1)
+    signed = np.packbits((r != 0) & ~np.isnan(r) & keep[..., None], axis=-1)
+    a, b = pairs[:, 0], pairs[:, 1]
+    # np.take, not fancy indexing: 0.1 against 2.7 ms for 100,000 rows of four bytes
+    used = np.take(signed, a, axis=0) & np.take(signed, b, axis=0)
+    same = used & ~(np.take(positive, a, axis=0) ^ np.take(positive, b, axis=0))
+    return _bit_sums(same, d), _bit_sums(used, d)
+
+
+#: The bits of each byte value (256, 8), the most significant first (:func:`numpy.packbits`'s order).
+_BYTE_BITS = np.unpackbits(np.arange(256, dtype=np.uint8)[:, None], axis=1).astype(np.int64)
+
+
+def _bit_sums(x: np.ndarray, d: int) -> np.ndarray:
+    """How many of the P rows of ``x`` (P, C, B), bytes of packed bits, have each of the first
+    ``d`` bits set: (d, C). A histogram of each byte's 256 values, times their bits."""
+    c, nb = x.shape[1], x.shape[2]
+    out = np.zeros((c, 8 * nb), np.int64)
+    for i in range(c):
+        for j in range(nb):
+            out[i, 8 * j : 8 * j + 8] = np.bincount(x[:, i, j], minlength=256) @ _BYTE_BITS
+    return out[:, :d].T
 
 
 def _t_of(same: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -375,6 +397,33 @@ def structure_text(st: StructureTest) -> str:
     )
 
 
+def _fitted_noise(
+    q: np.ndarray, d: np.ndarray, n: int, c: int, rows: np.ndarray | None, draws: int
+) -> np.ndarray:
+    """``draws`` replicates (D, R, C) of the fitted residuals ``(I - Q Q^T) e`` of noise
+    ``e ~ N(0, diag(d^2))`` (``q`` (N C, k) orthonormal, ``d`` (N C,)) on the tested ``rows``
+    (None: all N), from a fixed seed.
+
+    Only the tested rows R are drawn: with S the rest, ``Q^T e = Q_R^T e_R + Q_S^T e_S``, and
+    ``Q_S^T e_S`` is a k-vector of law ``N(0, Q_S^T diag(d_S^2) Q_S)``, independent of ``e_R``,
+    drawn from k normals. The same law as drawing all N samples (a 100,000-sample table tested
+    on 20,000 draws a fifth of the normals), without the N x D draws."""
+    rng = np.random.default_rng(20261223)
+    k = q.shape[1]
+    if rows is None:
+        e = rng.standard_normal((draws, n * c)) * d
+        return (e - (e @ q) @ q.T).reshape(draws, n, c)
+    idx = (rows[:, None] * c + np.arange(c)[None, :]).ravel()
+    q_r, d_r = np.take(q, idx, axis=0), np.take(d, idx)
+    e = rng.standard_normal((draws, idx.size)) * d_r
+    # Q_S^T D_S^2 Q_S as the whole table's less the tested rows'
+    cov_s = (q * (d * d)[:, None]).T @ q - (q_r * (d_r * d_r)[:, None]).T @ q_r
+    vals, vecs = np.linalg.eigh(0.5 * (cov_s + cov_s.T))
+    root = vecs * np.sqrt(np.maximum(vals, 0.0))  # a square root of a semi-definite k x k matrix
+    z = e @ q_r + rng.standard_normal((draws, k)) @ root.T
+    return (e - z @ q_r.T).reshape(draws, rows.size, c)
+
+
 def structure_test(
     wi: np.ndarray,
     wo: np.ndarray,
@@ -398,8 +447,9 @@ def structure_test(
     standard normal, a fixed seed), and each channel's ``T`` is standardised against their mean
     and sd, the sd at least 1 (that of independent residuals): ``z = (T - mean) / sd``. Channel by
     channel, because a dark channel (the red of a blue paint, near 0) makes a fitted shift that
-    swamps the null of the others. The same draws give the residuals' variance under fitted noise,
-    against which the fit's is compared (:attr:`StructureTest.variance_ratio`): with very uneven
+    swamps the null of the others. The residuals' variance under fitted noise, against which the
+    fit's is compared, is the exact ``E |r_hat|^2 = sum_i d_i^2 (1 - h_i)`` (``d_i = g_i s_c``,
+    ``h_i`` the leverages) (:attr:`StructureTest.variance_ratio`): with very uneven
     noise the sign test's null is wide (on the Cornell RGB files an sd of 14-24 about a mean of
     13-28), and a misfit many times the noise shows there first. ``r`` (N, C), ``jac`` (N, C, k),
     ``g`` (N, C): the weighted residuals, their Jacobian in the free parameters and the residuals'
@@ -417,26 +467,22 @@ def structure_test(
     pairs = neighbour_pairs(pw, po, STRUCTURE_NEIGHBOURS)
     sub = (lambda x: x) if rows is None else (lambda x: x[rows])
 
-    share, _ = _sign_statistic(sub(r), sub(keep), pairs)
-    raw = _channel_t(sub(r)[None], sub(keep), pairs)[0]
+    same, used = (v[0] for v in _sign_counts(sub(r)[None], sub(keep), pairs))
+    share = float(same.sum() / used.sum()) if used.sum() else float("nan")
+    raw = _t_of(same, used)
     k = jac.shape[-1]
-    null, ss = np.zeros((0, c)), np.zeros(0)
+    null, ss_null = np.zeros((0, c)), 0.0
     if k and np.any(np.isfinite(raw)) and draws > 0:
+        d = (g * s).reshape(n * c)  # the noise's sd of each residual
         q, _ = np.linalg.qr(jac.reshape(n * c, k))
-        # the draws one after another from the seeded stream, projected in one product each way
-        e = np.random.default_rng(20261223).standard_normal((int(draws), n, c))
-        e *= g * s
-        e = e.reshape(int(draws), n * c)
-        e -= (e @ q) @ q.T
-        ss = np.einsum("ij,ij->i", e, e)
-        fitted = e.reshape(int(draws), n, c)
-        null = _channel_t(fitted if rows is None else fitted[:, rows], sub(keep), pairs)
+        # E |(I - Q Q^T) e|^2 = sum_i d_i^2 (1 - h_i), h_i = |Q_i|^2 the leverages: exact, no draws
+        ss_null = float(np.sum(d * d * (1.0 - np.einsum("ij,ij->i", q, q))))
+        null = _channel_t(_fitted_noise(q, d, n, c, rows, int(draws)), sub(keep), pairs)
     mean, sd = np.zeros(c), np.ones(c)
     for i in range(c):
         t = null[np.isfinite(null[:, i]), i]
         if t.size > 1:
             mean[i], sd[i] = float(t.mean()), float(t.std(ddof=1))
-    ss_null = float(np.mean(ss)) if ss.size else 0.0
     ratio = float(np.sum(r * r)) / ss_null if ss_null > 0 else float("nan")
     # the sd at least that of T of independent residuals: the draws estimate it to about 12 %
     return StructureTest(
