@@ -113,42 +113,71 @@ def gltf_brdf(
     """glTF 2.0's dielectric BRDF (module doc) in NumPy float64, shape (N, 3), no cosine. A batch of
     B materials (``roughness``, ``ior``, ``specular_factor`` of shape (B,), the colours (B, 3)) gives
     shape (B, N, 3)."""
-    dv, vh, valid = _ggx_lobe(np.asarray(wi, float), np.asarray(wo, float), roughness)
-    ior = np.asarray(ior, float)[..., None]
-    f0 = np.minimum(r0_from_ior(1.0, ior) * np.asarray(specular_color, float), 1.0)
-    fr = fresnel_schlick(vh[:, None], f0[..., None, :], xp=np)
-    # max_c Fr_c is Schlick's curve of the largest F0 (it rises with F0): one curve, not a reduction
-    fr_max = fresnel_schlick(vh[:, None], np.max(f0, axis=-1)[..., None, None], xp=np)
-    s = np.asarray(specular_factor, float)[..., None, None]
-    kd = np.asarray(base_color, float)[..., None, :]
-    diffuse = (1.0 - s * fr_max) * kd / np.pi
-    out = diffuse + s * fr * dv[..., None]
-    return np.where(valid[:, None], out, 0.0)
-
-
-def _ggx_lobe(wi: np.ndarray, wo: np.ndarray, roughness: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(D V, |wo.h|, valid)`` of glTF's GGX lobe (module doc), NumPy float64; ``D V`` of shape (N,),
-    or (B, N) for roughness of shape (B,).
-
-    ``D V`` is :func:`brdf_fit.physics.ggx_lobe`: the sample viewer's ``V_GGX`` (module doc) is
-    Smith's G2 over the microfacet denominator, multiplied through.
-    """
-    ci, co = wi[:, 2], wo[:, 2]
-    valid = (ci > 0) & (co > 0)
-    ci_s, co_s = np.where(valid, ci, 1.0), np.where(valid, co, 1.0)  # below the horizon: 0, set by the caller
-    h = wi + wo
-    h = h / np.linalg.norm(h, axis=-1, keepdims=True)
-    vh = np.abs(np.sum(wo * h, axis=-1))
-    r = np.asarray(roughness, float)[..., None]
-    return ggx_lobe(ci_s, co_s, h[:, 2], r * r), vh, valid
+    geo = _LobeGeometry.of(wi, wo)
+    return geo.brdf(roughness, *_dielectric_terms(geo, base_color, ior, specular_factor, specular_color))
 
 
 def gltf_metal_brdf(wi: np.ndarray, wo: np.ndarray, roughness: Any, base_color: Any) -> np.ndarray:
     """glTF 2.0's metal BRDF (``metallic = 1``, module doc) in NumPy float64, shape (N, 3), no cosine;
     (B, N, 3) for a batch (as :func:`gltf_brdf`)."""
-    dv, vh, valid = _ggx_lobe(np.asarray(wi, float), np.asarray(wo, float), roughness)
-    fr = fresnel_schlick(vh[:, None], np.asarray(base_color, float)[..., None, :], xp=np)
-    return np.where(valid[:, None], fr * dv[..., None], 0.0)
+    geo = _LobeGeometry.of(wi, wo)
+    return geo.brdf(roughness, *_metal_terms(geo, base_color))
+
+
+@dataclass(frozen=True)
+class _LobeGeometry:
+    """What glTF's BRDF takes from the directions alone, for the many roughnesses of a search: the
+    cosines (1 below the horizon, where the BRDF is set to 0), ``n.h``, ``|wo.h|`` and ``valid``."""
+
+    cos_i: np.ndarray
+    cos_o: np.ndarray
+    cos_h: np.ndarray
+    vh: np.ndarray
+    valid: np.ndarray
+
+    @classmethod
+    def of(cls, wi: np.ndarray, wo: np.ndarray) -> _LobeGeometry:
+        wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+        ci, co = wi[:, 2], wo[:, 2]
+        valid = (ci > 0) & (co > 0)
+        h = wi + wo
+        h = h / np.linalg.norm(h, axis=-1, keepdims=True)
+        return cls(
+            cos_i=np.where(valid, ci, 1.0),
+            cos_o=np.where(valid, co, 1.0),
+            cos_h=h[:, 2],
+            vh=np.abs(np.sum(wo * h, axis=-1)),
+            valid=valid,
+        )
+
+    def brdf(self, roughness: Any, diffuse: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        """``diffuse + weight D V`` (N, 3) or (B, N, 3), 0 below the horizon: ``D V`` is
+        :func:`brdf_fit.physics.ggx_lobe` at ``alpha = roughness^2`` (the sample viewer's
+        ``V_GGX`` is Smith's G2 over the microfacet denominator, multiplied through)."""
+        r = np.asarray(roughness, float)[..., None]
+        dv = ggx_lobe(self.cos_i, self.cos_o, self.cos_h, r * r)
+        return np.where(self.valid[:, None], diffuse + weight * dv[..., None], 0.0)
+
+
+def _dielectric_terms(
+    geo: _LobeGeometry, base_color: Any, ior: Any, specular_factor: Any, specular_color: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(diffuse, weight)`` of glTF's dielectric (module doc) for :meth:`_LobeGeometry.brdf`:
+    neither depends on the roughness."""
+    ior = np.asarray(ior, float)[..., None]
+    f0 = np.minimum(r0_from_ior(1.0, ior) * np.asarray(specular_color, float), 1.0)
+    fr = fresnel_schlick(geo.vh[:, None], f0[..., None, :], xp=np)
+    # max_c Fr_c is Schlick's curve of the largest F0 (it rises with F0): one curve, not a reduction
+    fr_max = fresnel_schlick(geo.vh[:, None], np.max(f0, axis=-1)[..., None, None], xp=np)
+    s = np.asarray(specular_factor, float)[..., None, None]
+    kd = np.asarray(base_color, float)[..., None, :]
+    return (1.0 - s * fr_max) * kd / np.pi, s * fr
+
+
+def _metal_terms(geo: _LobeGeometry, base_color: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(diffuse, weight)`` of glTF's metal for :meth:`_LobeGeometry.brdf`: no diffuse term."""
+    fr = fresnel_schlick(geo.vh[:, None], np.asarray(base_color, float)[..., None, :], xp=np)
+    return np.zeros((1, 1)), fr
 
 
 #: Materials searched at once (each trial is an array of (materials, directions, 3) float64).
@@ -219,6 +248,7 @@ def _conversions(plans: list[Plan]) -> list[GltfConversion]:
     together."""
     scene = plans[0].scene
     wi, wo = conversion_grid(scene)
+    geo = _LobeGeometry.of(wi, wo)
     out: dict[int, GltfConversion] = {}
     metal = [i for i, p in enumerate(plans) if p.model.fresnel == "conductor"]
     dielectric = [i for i, p in enumerate(plans) if p.model.fresnel != "conductor"]
@@ -227,9 +257,8 @@ def _conversions(plans: list[Plan]) -> list[GltfConversion]:
         color = np.stack([x[0] for x in inputs])
         target = fitted_values_batch([plans[i].model for i in metal], wi, wo)
         metric = LogMetric(target, wi[:, 2])
-        r, rms = search_log(
-            lambda x: metric.rms(gltf_metal_brdf(wi, wo, x, color)), ROUGHNESS_RANGE, batch=len(metal)
-        )
+        terms = _metal_terms(geo, color)  # the roughness alone changes in the search
+        r, rms = search_log(lambda x: metric.rms(geo.brdf(x, *terms)), ROUGHNESS_RANGE, batch=len(metal))
         for j, i in enumerate(metal):
             f = gltf_metal_brdf(wi, wo, r[j], color[j])
             max_abs, max_rel = conversion_errors(f, target[j])
@@ -259,11 +288,8 @@ def _conversions(plans: list[Plan]) -> list[GltfConversion]:
         kd, ior, s, color = (np.stack([x[k] for x in inputs_d]) for k in range(4))
         target = fitted_values_batch([plans[i].model for i in dielectric], wi, wo)
         metric = LogMetric(target, wi[:, 2])
-        r, rms = search_log(
-            lambda x: metric.rms(gltf_brdf(wi, wo, x, kd, ior, s, color)),
-            ROUGHNESS_RANGE,
-            batch=len(dielectric),
-        )
+        terms = _dielectric_terms(geo, kd, ior, s, color)
+        r, rms = search_log(lambda x: metric.rms(geo.brdf(x, *terms)), ROUGHNESS_RANGE, batch=len(dielectric))
         for j, i in enumerate(dielectric):
             f = gltf_brdf(wi, wo, r[j], kd[j], ior[j], s[j], color[j])
             max_abs, max_rel = conversion_errors(f, target[j])
