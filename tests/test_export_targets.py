@@ -312,3 +312,28 @@ def test_hlsl_translation():
     assert "static const float3 K = float3(1.0, 2.0, 3.0);" in out
     assert "float3 f(float3 a) { return lerp(a, a, rsqrt(2.0)); }" in out
     assert "vec" not in out and "mix" not in out
+
+
+@pytest.mark.parametrize("count", [1, 3, 5])
+def test_the_batched_fitted_values_are_each_models_own_evaluation(count):
+    """fitted_values_batch pads the models to a power of two and the directions to a multiple of
+    512 (one program per size class): the values must still be each model's ``bf.evaluate`` at
+    the given directions, none of the padding's."""
+    from brdf_fit.export._conversion import SIZE_STEP, fitted_values_batch
+
+    rng = np.random.default_rng(count)
+    wi = rng.normal(size=(SIZE_STEP + 37, 3))
+    wo = rng.normal(size=(SIZE_STEP + 37, 3))
+    wi[:, 2], wo[:, 2] = np.abs(wi[:, 2]), np.abs(wo[:, 2])
+    wi /= np.linalg.norm(wi, axis=1, keepdims=True)
+    wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+    models = [
+        bf.CookTorrance(
+            m=0.1 + 0.1 * i, n=1.3 + 0.2 * i, kd=[0.1 * i, 0.2, 0.3], ks=[0.5, 0.4, 0.3 + 0.1 * i]
+        )
+        for i in range(count)
+    ]
+    got = fitted_values_batch(models, wi, wo)
+    assert got.shape == (count, wi.shape[0], 3)
+    for i, model in enumerate(models):
+        np.testing.assert_allclose(got[i], np.asarray(bf.evaluate(model, wi, wo)), rtol=1e-12, atol=1e-15)

@@ -106,19 +106,24 @@ METALS = {  # ../shared/data/ior.md (Tungsten's table), red channel
 }
 
 
+@pytest.mark.parametrize("xp", [jnp, np], ids=["jax", "numpy"])
 @pytest.mark.parametrize("metal", sorted(METALS))
-def test_fresnel_conductor_matches_complex_textbook(metal):
+def test_fresnel_conductor_matches_complex_textbook(metal, xp):
     eta, k = METALS[metal]
     c = np.cos(THETA)
-    got = np.asarray(bf.fresnel_conductor(c, eta, k))
+    got = bf.fresnel_conductor(c, eta, k, xp=xp)
+    assert isinstance(got, np.ndarray) == (xp is np)  # the host path makes no JAX arrays
     want = fresnel_textbook(c, 1.0, eta + 1j * k)
-    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(got), want, rtol=1e-9, atol=1e-12)
 
 
-def test_fresnel_conductor_with_zero_k_is_dielectric():
+@pytest.mark.parametrize("xp", [jnp, np], ids=["jax", "numpy"])
+def test_fresnel_conductor_with_zero_k_is_dielectric(xp):
     c = np.cos(THETA)
     np.testing.assert_allclose(
-        np.asarray(bf.fresnel_conductor(c, 1.5, 0.0)), np.asarray(bf.fresnel_exact(c, 1.0, 1.5)), atol=1e-12
+        np.asarray(bf.fresnel_conductor(c, 1.5, 0.0, xp=xp)),
+        np.asarray(bf.fresnel_exact(c, 1.0, 1.5)),
+        atol=1e-12,
     )
 
 

@@ -92,15 +92,26 @@ def fitted_values_batch(models: Sequence[CookTorrance], wi: np.ndarray, wo: np.n
     groups: dict[tuple, list[int]] = {}
     for i, m in enumerate(models):
         groups.setdefault((m.fresnel, m.coated, m.geometry, m.n_channels), []).append(i)
+    # one compiled program per size class: the models padded to a power of two (copies of the
+    # last) and the directions to a multiple of SIZE_STEP (copies of the last), cut off after; the
+    # arrays handed over as NumPy (jnp.asarray would compile a conversion per shape)
+    n_dirs = len(wi)
+    size = -(-n_dirs // SIZE_STEP) * SIZE_STEP
+    wi_p, wo_p = (np.concatenate([v, np.repeat(v[-1:], size - n_dirs, axis=0)]) for v in (wi, wo))
     with jax.enable_x64(True):
         for (fresnel, coated, geometry, _), rows in groups.items():
             group = [models[i] for i in rows]
-            m, n, k = (jnp.asarray([float(getattr(x, a)) for x in group]) for a in ("m", "n", "k"))
-            kd = jnp.asarray(np.stack([np.asarray(x.kd, float) for x in group]))
-            ks = jnp.asarray(np.stack([np.asarray(x.ks, float) for x in group]))
-            f = np.asarray(_batch_brdf(fresnel, coated, geometry)(m, kd, ks, n, k, wi, wo), dtype=float)
-            out[rows] = np.broadcast_to(f, (len(rows), len(wi), 3))
+            group += group[-1:] * ((1 << (len(group) - 1).bit_length()) - len(group))
+            m, n, k = (np.asarray([float(getattr(x, a)) for x in group]) for a in ("m", "n", "k"))
+            kd = np.stack([np.asarray(x.kd, float) for x in group])
+            ks = np.stack([np.asarray(x.ks, float) for x in group])
+            f = np.asarray(_batch_brdf(fresnel, coated, geometry)(m, kd, ks, n, k, wi_p, wo_p), dtype=float)
+            out[rows] = np.broadcast_to(f[: len(rows), :n_dirs], (len(rows), n_dirs, 3))
     return out
+
+
+#: The directions of :func:`fitted_values_batch` are padded to a multiple of this many.
+SIZE_STEP = 512
 
 
 @functools.cache

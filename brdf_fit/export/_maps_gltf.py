@@ -115,7 +115,7 @@ def _metal(texels: Texels, mr: np.ndarray, gltf_metal_brdf, surface: dict[str, A
     from brdf_fit.physics import fresnel_conductor
 
     with jax.enable_x64(True):
-        f0 = np.asarray(fresnel_conductor(np.ones(texels.shape), texels.n, texels.k), float)
+        f0 = fresnel_conductor(np.ones(texels.shape), texels.n, texels.k, xp=np)
     color = np.maximum(texels.ks, 0.0) * f0[..., None]
     clamped = {"baseColor (Ks F_conductor(1) > 1)": int(np.sum(np.any(color > 1.0, axis=-1)))}
     base = srgb_codes(color)

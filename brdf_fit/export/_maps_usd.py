@@ -106,7 +106,7 @@ def _metal(texels: Texels, scene: Scene, surface: dict[str, int]) -> TextureSet:
     ts = conductor_texture_set(texels, scene, **surface)
     assert texels.k is not None
     with jax.enable_x64(True):
-        f1 = np.asarray(fresnel_conductor(np.ones(texels.shape), texels.n, texels.k), float)
+        f1 = fresnel_conductor(np.ones(texels.shape), texels.n, texels.k, xp=np)
     f0 = ts.decoded["tint"] * f1[..., None]  # g Ks F(1), of the 8-bit g Ks as the dielectric's
     ts.clamped = {
         **ts.clamped,

@@ -154,7 +154,7 @@ def conductor_bsdf_brdf(
     h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-300)  # wi = -wo: masked below
     ior, extinction = np.asarray(ior, float)[..., None], np.asarray(extinction, float)[..., None]
     with jax.enable_x64(True):
-        f = np.asarray(fresnel_conductor(np.sum(wo * h, axis=-1), ior, extinction), float)
+        f = fresnel_conductor(np.sum(wo * h, axis=-1), ior, extinction, xp=np)
     lobe = f * ggx_lobe(ci_s, co_s, h[:, 2], np.asarray(alpha, float)[..., None])
     out = lobe[..., None] * np.asarray(tint, float)[..., None, :]
     if diffuse_color is not None:

@@ -150,7 +150,7 @@ def fresnel_schlick(cos_theta: ArrayLike, r0: ArrayLike, xp: Any = jnp) -> Any:
     return r0 + (1.0 - r0) * (x2 * x2 * x)
 
 
-def fresnel_conductor(cos_theta: ArrayLike, eta: ArrayLike, k: ArrayLike) -> jnp.ndarray:
+def fresnel_conductor(cos_theta: ArrayLike, eta: ArrayLike, k: ArrayLike, xp: Any = jnp) -> Any:
     """Unpolarised Fresnel reflectance of a conductor with complex relative index ``eta + i k``.
 
     Exact for a smooth interface between a dielectric of index ``n_i`` and a conductor of complex
@@ -160,37 +160,34 @@ def fresnel_conductor(cos_theta: ArrayLike, eta: ArrayLike, k: ArrayLike) -> jnp
 
     Metals have no total internal reflection and a small Fresnel variation with angle (Born &
     Wolf, section 14.2), which is why a dielectric ``n`` fitted to a metal comes out large.
+    ``xp``: ``jax.numpy`` (default) or ``numpy``, for the exporters' host code (each eager JAX
+    operation on a new shape compiles a program).
     """
-    c = jnp.clip(jnp.abs(jnp.asarray(cos_theta)), 0.0, 1.0)
-    eta = jnp.asarray(eta)
-    k = jnp.asarray(k)
+    c = xp.clip(xp.abs(xp.asarray(cos_theta)), 0.0, 1.0)
+    eta = xp.asarray(eta)
+    k = xp.asarray(k)
     c2 = c * c
     s2 = 1.0 - c2
     eta2 = eta * eta
     k2 = k * k
     t0 = eta2 - k2 - s2
-    a2pb2 = safe_sqrt(t0 * t0 + 4.0 * eta2 * k2)
+    a2pb2 = safe_sqrt(t0 * t0 + 4.0 * eta2 * k2, xp)
     t1 = a2pb2 + c2
     # a2pb2 >= |t0|, so the argument is >= 0 up to round-off; safe_sqrt keeps the gradient finite
     # where it is exactly 0 (k = 0 and sin^2 > eta^2).
-    a = safe_sqrt(0.5 * (a2pb2 + t0))
+    a = safe_sqrt(0.5 * (a2pb2 + t0), xp)
     t2 = 2.0 * c * a
     tiny = tiny_of(c)
-    rs = (t1 - t2) / jnp.maximum(t1 + t2, tiny)
+    rs = (t1 - t2) / xp.maximum(t1 + t2, tiny)
     t3 = c2 * a2pb2 + s2 * s2
     t4 = t2 * s2
-    rp = rs * (t3 - t4) / jnp.maximum(t3 + t4, tiny)
-    return jnp.clip(0.5 * (rp + rs), 0.0, 1.0)
+    rp = rs * (t3 - t4) / xp.maximum(t3 + t4, tiny)
+    return xp.clip(0.5 * (rp + rs), 0.0, 1.0)
 
 
 def conductor_f0(eta: float, k: float) -> float:
     """A conductor's reflectance at normal incidence, ``((eta - 1)^2 + k^2) / ((eta + 1)^2 + k^2)``:
     :func:`fresnel_conductor` at ``cos theta = 1`` (float64), the ``F0`` of Schlick's form for a
     metal (pbrt-v4, glTF 2.0's metallic workflow)."""
-    with jax.enable_x64(True):
-        return float(_conductor_at(np.ones(1), float(eta), float(k))[0])
-
-
-@jax.jit
-def _conductor_at(c, eta, k):
-    return fresnel_conductor(c, eta, k)
+    with jax.enable_x64(True):  # float64's tiny in the formula's floors
+        return float(fresnel_conductor(np.ones(1), float(eta), float(k), xp=np)[0])

@@ -6,6 +6,8 @@ gradients; these helpers replace the unsafe *input* before the unsafe operation 
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -41,10 +43,11 @@ def cosine_floor(x: ArrayLike) -> float:
     return 8.0 * tiny_of(x) ** 0.25
 
 
-def safe_sqrt(x: ArrayLike) -> jnp.ndarray:
-    """``sqrt(max(x, 0))`` with a zero (not infinite or NaN) gradient where ``x <= 0``."""
-    x = jnp.asarray(x)
+def safe_sqrt(x: ArrayLike, xp: Any = jnp) -> Any:
+    """``sqrt(max(x, 0))`` with a zero (not infinite or NaN) gradient where ``x <= 0``; ``xp``:
+    ``jax.numpy`` (default) or ``numpy`` (host code: no eager JAX operations)."""
+    x = xp.asarray(x)
     positive = x > 0
     # Double where: the sqrt never sees a non-positive input, so its derivative stays finite.
-    x_safe = jnp.where(positive, x, jnp.ones_like(x))
-    return jnp.where(positive, jnp.sqrt(x_safe), jnp.zeros_like(x))
+    x_safe = xp.where(positive, x, xp.ones_like(x))
+    return xp.where(positive, xp.sqrt(x_safe), xp.zeros_like(x))
