@@ -66,26 +66,32 @@ def integrated_time(chain: np.ndarray) -> np.ndarray:
 
     The estimator of ``emcee.autocorr.integrated_time`` (Foreman-Mackey et al. 2013; Goodman &
     Weare 2010, sec. 3): each walker's normalised autocorrelation function by FFT (zero-padded to
-    twice the next power of two, so that it is not circular), averaged over the walkers,
+    at least ``2 n - 1``, so that it is not circular), averaged over the walkers,
     ``tau(M) = 2 sum_{t <= M} rho(t) - 1``, read at Sokal's automatic window (the first ``M >= c
     tau(M)``, :data:`WINDOW_C`; the last lag where there is none). Written over all walkers and
-    parameters at once with real FFTs, half the work of emcee's complex ones (measured: 0.08
-    against 0.17 s for 5,000 steps of 32 walkers and 9 parameters; the posterior checks its chain
-    a dozen times). ``tests/test_posterior_diagnostics.py`` compares it with emcee's.
+    parameters at once with real FFTs; the transform being linear, each walker's power spectrum
+    is divided by its lag-0 sum (``sum x^2``) and averaged over the walkers before the one
+    inverse per parameter. ``tests/test_posterior_diagnostics.py`` compares it with emcee's.
     """
+    from scipy import fft
+
     x = np.asarray(chain, dtype=float)
     n = x.shape[0]
     if n < 2:
         return np.full(x.shape[-1], np.nan)
-    size = 2 * (1 << (n - 1).bit_length())
-    series = np.ascontiguousarray(np.moveaxis(x, 0, -1))  # (n_walkers, ndim, n_steps)
-    f = np.fft.rfft(series - series.mean(axis=-1, keepdims=True), n=size, axis=-1)
-    acf = np.fft.irfft(np.abs(f) ** 2, n=size, axis=-1)[..., :n]
+    # a length of small prime factors >= 2 n - 1 (emcee pads to twice the next power of two:
+    # the same values, on up to 1.5 times as many points)
+    size = fft.next_fast_len(2 * n - 1, real=True)
+    series = np.moveaxis(x, 0, -1)  # (n_walkers, ndim, n_steps)
+    centred = series - series.mean(axis=-1, keepdims=True)
+    f = fft.rfft(centred, n=size, axis=-1)
     # a walker that never moves has no autocorrelation function: NaN, and so is its parameter's tau
     # (its centred values are 0 only up to the rounding of its mean, which would divide 0 by 0)
     still = np.ptp(series, axis=-1) == 0
+    lag0 = np.where(still, np.nan, np.sum(centred * centred, axis=-1))
     with np.errstate(invalid="ignore", divide="ignore"):
-        rho = np.mean(acf / np.where(still, np.nan, acf[..., 0])[..., None], axis=0)  # (ndim, n_steps)
+        power = np.mean((f.real**2 + f.imag**2) / lag0[..., None], axis=0)  # (ndim, size // 2 + 1)
+        rho = fft.irfft(power, n=size, axis=-1)[..., :n]  # (ndim, n_steps)
         taus = 2.0 * np.cumsum(rho, axis=-1) - 1.0
         inside = np.arange(n) < WINDOW_C * taus
     window = np.where(inside.any(axis=-1), np.argmin(inside, axis=-1), n - 1)
