@@ -260,7 +260,7 @@ def _conversions(plans: list[Plan]) -> list[GltfConversion]:
         terms = _metal_terms(geo, color)  # the roughness alone changes in the search
         r, rms = search_log(lambda x: metric.rms(geo.brdf(x, *terms)), ROUGHNESS_RANGE, batch=len(metal))
         for j, i in enumerate(metal):
-            f = gltf_metal_brdf(wi, wo, r[j], color[j])
+            f = geo.brdf(r[j], terms[0], terms[1][j])  # gltf_metal_brdf at the found roughness
             max_abs, max_rel = conversion_errors(f, target[j])
             notes = [
                 *inputs[j][2],
@@ -291,7 +291,7 @@ def _conversions(plans: list[Plan]) -> list[GltfConversion]:
         terms = _dielectric_terms(geo, kd, ior, s, color)
         r, rms = search_log(lambda x: metric.rms(geo.brdf(x, *terms)), ROUGHNESS_RANGE, batch=len(dielectric))
         for j, i in enumerate(dielectric):
-            f = gltf_brdf(wi, wo, r[j], kd[j], ior[j], s[j], color[j])
+            f = geo.brdf(r[j], terms[0][j], terms[1][j])  # gltf_brdf at the found roughness
             max_abs, max_rel = conversion_errors(f, target[j])
             out[i] = GltfConversion(
                 roughness=float(r[j]),

@@ -314,7 +314,12 @@ def _t_of(same: np.ndarray, n: np.ndarray) -> np.ndarray:
 def _sign_statistic(residual: np.ndarray, keep: np.ndarray, pairs: np.ndarray) -> tuple[float, float]:
     """``(share of the pairs of the same sign, T)`` of residuals (N, C) over ``pairs`` (P, 2), all
     channels pooled (:func:`_sign_counts`); NaN for both when no pair is used."""
-    same, n = (int(v.sum()) for v in _sign_counts(residual[None], keep, pairs))
+    return _pooled(*(v[0] for v in _sign_counts(residual[None], keep, pairs)))
+
+
+def _pooled(same: np.ndarray, n: np.ndarray) -> tuple[float, float]:
+    """:func:`_sign_statistic` from the counts (C,) of each channel."""
+    same, n = int(np.sum(same)), int(np.sum(n))
     if n == 0:
         return float("nan"), float("nan")
     return same / n, float(_t_of(np.asarray(same), np.asarray(n)))
@@ -467,8 +472,8 @@ def structure_test(
     pairs = neighbour_pairs(pw, po, STRUCTURE_NEIGHBOURS)
     sub = (lambda x: x) if rows is None else (lambda x: x[rows])
 
-    same, used = (v[0] for v in _sign_counts(sub(r)[None], sub(keep), pairs))
-    share = float(same.sum() / used.sum()) if used.sum() else float("nan")
+    same, used = (v[0] for v in _sign_counts(sub(r)[None], sub(keep), pairs))  # counted once for both
+    share, _ = _pooled(same, used)
     raw = _t_of(same, used)
     k = jac.shape[-1]
     null, ss_null = np.zeros((0, c)), 0.0
