@@ -252,7 +252,8 @@ def test_noise_scale_of_independent_multiplicative_noise():
 
 def test_fits_ring_covariance_is_the_jackknife_of_its_own_refits():
     """fit(covariance="rings"): the standard errors are CV3 of the table fitted again without each
-    ring, which the test does itself through fit's weights."""
+    ring from the fit's answer, which the test does itself through fit's weights and init (another
+    program: the given start's)."""
     wi, wo = synthetic.cornell_geometry()
     truth = bf.CookTorrance(m=0.2, kd=0.3, ks=0.5, n=1.5)
     table = synthetic.measure(truth, wi, wo, ["Y"], noise={"lognormal": 0.03}, seed=4).with_sigma(None)
@@ -261,7 +262,7 @@ def test_fits_ring_covariance_is_the_jackknife_of_its_own_refits():
     ring, theta = clusters.incidence_rings(wi)
     minus = np.array(
         [
-            bf.fit(table, weights=(ring != i).astype(float), covariance="robust").theta
+            bf.fit(table, weights=(ring != i).astype(float), init=res.params, covariance="robust").theta
             for i in range(theta.size)
         ]
     )
@@ -269,6 +270,7 @@ def test_fits_ring_covariance_is_the_jackknife_of_its_own_refits():
     g = theta.size
     b = (g - 1) * d.mean(axis=0)
     var = (1.894579 / 1.644854) ** 2 * (g - 1) / g * np.sum(d * d, axis=0) + b * b
+    # the refits stop within the solver's tolerance of their optima, each from its own side
     np.testing.assert_allclose(res.stderr_vector, np.sqrt(var), rtol=1e-4)
     # noise: the automatic choice keeps the per-sample sandwich, and says why
     auto = bf.fit(table)
@@ -308,3 +310,35 @@ def test_the_null_variance_is_the_expected_sum_of_squares_of_fitted_noise():
     m = np.eye(r.size) - q @ q.T
     want = float(np.trace(m @ np.diag(d2) @ m.T))
     assert st.variance_ratio == pytest.approx(float(np.sum(r * r)) / want, rel=1e-9)
+
+
+def test_the_automatic_starts_program_takes_a_given_start_in_place_of_the_grid():
+    """engine.starts with the grid on: theta_init of zeros gives the grid's best points; one with
+    m > 0 (a refit's start, the fit's answer) gives K copies of it with the held values in place,
+    the first of them real."""
+    from brdf_fit.fitting import _engine as engine
+    from brdf_fit.fitting._problem import ModelSpec
+    from brdf_fit.fitting._starts import DEFAULT_M_GRID, DEFAULT_N_GRID
+
+    wi, wo = synthetic.cornell_geometry()
+    truth = bf.CookTorrance(m=0.2, kd=0.3, ks=0.5, n=1.5)
+    y = np.asarray(bf.evaluate(truth, wi, wo))
+    cfg = engine.EngineConfig(
+        spec=ModelSpec(n_channels=1), solver="lm", rtol=1e-8, atol=1e-10, k_starts=3, max_steps=64, grid=True
+    )
+    free = np.array([True, True, True, False])
+    fixed = np.array([0.0, 0.0, 0.0, 0.5])
+
+    @jax.jit
+    def starts(theta_init):
+        _, base = engine.problems(cfg, wi, wo, y, np.ones_like(y), free, fixed, np.zeros(1, int), None)
+        return engine.starts(cfg, base, np.asarray(DEFAULT_M_GRID), np.asarray(DEFAULT_N_GRID), theta_init)
+
+    grid_theta, _, grid_real = (np.asarray(v) for v in starts(np.zeros((1, 4))))
+    assert grid_theta.shape == (3, 4) and grid_real.all()
+    assert np.unique(grid_theta[:, :2], axis=0).shape[0] == 3  # three grid points
+    given = np.array([[0.21, 1.45, 0.31, 9.0]])
+    theta0, free0, real = (np.asarray(v) for v in starts(given))
+    np.testing.assert_array_equal(theta0, np.tile([0.21, 1.45, 0.31, 0.5], (3, 1)))
+    np.testing.assert_array_equal(free0, np.tile(free, (3, 1)))
+    np.testing.assert_array_equal(real, [True, False, False])

@@ -479,7 +479,13 @@ def starts(
     cfg: EngineConfig, base_starts: ProblemData, m_grid: jax.Array, n_grid: jax.Array, theta_init: jax.Array
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(theta0 (K, P), free0 (K, P), real (K,))``: the starts, the parameters each lets vary, and
-    which are real (a grid point with a finite score, or the caller's start)."""
+    which are real (a grid point with a finite score, or the caller's start).
+
+    With the automatic start (``cfg.grid``) a ``theta_init`` whose first row has ``m > 0`` is a
+    start of the caller's in place of the grid's, in the same program: :func:`brdf_fit.fit`
+    refits a table without each of its rings from the table's own answer, for the jackknife. The
+    K starts are then copies of it, the first of them real (the copies take the same steps, so
+    that they cost no waiting under ``vmap``); ``theta_init`` of zeros asks for the grid."""
     spec, p = cfg.spec, cfg.spec.size
     free_user, fixed_vals = base_starts.free, base_starts.theta_fixed
     if cfg.grid:
@@ -489,6 +495,10 @@ def starts(
         idx = select_starts_jax(grid_cost, cfg.k_starts)
         theta0 = grid_theta.reshape(-1, p)[idx]
         real = jnp.isfinite(grid_cost.reshape(-1)[idx])
+        given = theta_init[0, 0] > 0
+        mine = jnp.broadcast_to(jnp.where(free_user, theta_init[0], fixed_vals), theta0.shape)
+        theta0 = jnp.where(given, mine, theta0)
+        real = jnp.where(given, jnp.arange(real.shape[0]) == 0, real)
     else:
         theta0 = jnp.where(free_user, theta_init, fixed_vals)
         real = jnp.ones(theta0.shape[0], bool)

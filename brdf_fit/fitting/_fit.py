@@ -211,13 +211,16 @@ def fit(
         )
     )
 
-    def solve(weights: np.ndarray) -> engine.TableFit:
+    def solve(weights: np.ndarray, start: np.ndarray | None = None) -> engine.TableFit:
         # One compiled program per bucket, which the CLI's program cache serves to the next
         # process. (fit_batch's lockstep programs, run as a batch of one, would give a table the
         # answer it gets in a batch bit for bit, but they are seven programs and a dozen calls:
-        # measured, the CLI's warm run took twice as long.)
+        # measured, the CLI's warm run took twice as long.) ``start``: a theta (P,) to start from
+        # instead of the automatic start or the caller's (engine.starts).
         again = list(arrays)
         again[3] = jax.device_put(np.asarray(pad_samples(size, wi, wo, y, weights)[3][None], dtype))
+        if start is not None:
+            again[8] = jax.device_put(np.asarray(start, dtype).reshape(1, 1, -1))
         return engine.run_batch(cfg, *again) if solver in engine.ENGINE_SOLVERS else _host_solves(cfg, *again)
 
     out = jax.tree_util.tree_map(lambda v: np.asarray(v)[0], jax.block_until_ready(solve(w)))
@@ -243,10 +246,12 @@ def fit(
     )
     result = _present(out, setup)
     if rings and result.params is not None:
+        theta_hat = np.asarray(out.answer.theta, dtype)
 
         def refit(weights: np.ndarray) -> np.ndarray:
-            # the same compiled program with other weights (data): no compilation
-            o = solve(weights)
+            # the same compiled program with other weights (data), no compilation; from the table's
+            # answer, so that each refit finds the optimum near it that dropping a ring moves
+            o = solve(weights, theta_hat)
             theta_g = np.asarray(o.answer.theta, float)[0]
             return theta_g if bool(np.asarray(o.answer.finite)[0]) else np.full_like(theta_g, np.nan)
 
@@ -414,7 +419,9 @@ def _with_ring_covariance(
     residual-structure test says the misfit makes the scatter (then with the warning
     ``residuals_structured``). The identifiability warnings are those of the new covariance.
     ``refit(weights (N, C)) -> theta (P,)`` (NaN where it failed) fits the table again with other
-    weights: once without each ring, for the jackknife.
+    weights: once without each ring, for the jackknife, from the fit's answer (each delete-one
+    estimate is the optimum near it that dropping the ring moves, and takes a few steps where a
+    multistart from the grid took the whole fit's).
 
     Where the per-sample sandwich stays, ``result.extra["residual_structure"]`` records the test."""
     from brdf_fit.fitting._clusters import (
