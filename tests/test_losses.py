@@ -85,6 +85,22 @@ def test_linear_weights_in_numpy_are_those_in_jax(name, data):
     np.testing.assert_allclose(host, np.asarray(linear_weights(name, y, cos_i)), rtol=1e-14, atol=0)
 
 
+@pytest.mark.parametrize("name", LOSSES)
+def test_residuals_in_numpy_are_those_in_jax(name, data):
+    """The host path (``xp=np``: the floor of the values <= 0 after a fit) is the formulas'
+    reference and the traced path's numbers, weighted, at a model of 0, and where the Cauchy
+    residual takes its series (a log residual near 0)."""
+    f, y, cos_i = data
+    w = np.linspace(0.0, 2.0, f.shape[0])[:, None] * np.ones_like(f)
+    for model in (f, np.zeros_like(f), y * (1 + 1e-9)):
+        host = loss_residuals(name, model, y, cos_i, np.sqrt(w), xp=np)
+        assert isinstance(host, np.ndarray) and host.shape == y.shape
+        np.testing.assert_allclose(host, np.sqrt(w) * reference(name, model, y, cos_i), rtol=1e-8, atol=1e-15)
+        traced = np.asarray(loss_residuals(name, model, y, cos_i, np.sqrt(w)))
+        # the two log1p of a log residual may round an ulp apart: atol a few ulp of ln(1 + x) ~ 1
+        np.testing.assert_allclose(host, traced, rtol=1e-14, atol=1e-15)
+
+
 def test_cauchy_is_the_log_residual_near_zero_and_bounded_beyond():
     lr = np.array([1e-9, 1e-4, CAUCHY_SCALE, 100 * CAUCHY_SCALE])
     # build data whose log residual is lr exactly: y = 0, f cos = exp(lr) - 1, cos = 1

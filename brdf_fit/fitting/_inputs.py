@@ -10,10 +10,8 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from brdf_fit._compiler import jit
 from brdf_fit._errors import BRDFFitError
 from brdf_fit.fitting._losses import loss_residuals
 from brdf_fit.fitting._parameters import n_lower, parameter_names, vector_size
@@ -296,12 +294,6 @@ def stack_tables(
     return wi0, wo0, y, np.array(w), ch0
 
 
-@jit(static_argnums=0)
-def _floor_residuals(loss: str, y: Any, cos_i: Any, sqrt_w: Any) -> Any:
-    """The loss residuals at a model of 0 (one compiled program, not a series of eager ones)."""
-    return loss_residuals(loss, jnp.zeros_like(y), y, cos_i, sqrt_w)
-
-
 def nonpositive_summary(
     spec: ModelSpec,
     wi: np.ndarray,
@@ -335,7 +327,8 @@ def nonpositive_summary(
         return doc
     mask = (y <= 0) & (w > 0) & valid[:, None]
     cos_i = np.where(valid, wi[:, 2], 0.0)
-    floor = np.asarray(_floor_residuals(spec.loss, y, cos_i, np.sqrt(w)))
+    # in NumPy: a program of its own would cost a new process its compilation or its loading
+    floor = loss_residuals(spec.loss, np.zeros_like(y), y, cos_i, np.sqrt(w), xp=np)
     share = float(np.sum(np.where(mask, residuals, 0.0) ** 2) / max(2.0 * cost, np.finfo(float).tiny))
     doc.update(
         cost_floor=float(0.5 * np.sum(np.where(mask, floor, 0.0) ** 2)),

@@ -77,48 +77,50 @@ def _cos(cos_i: ArrayLike, like: jax.Array, xp: Any = jnp) -> jax.Array:
     return xp.asarray(cos_i, dtype=like.dtype)[..., None]
 
 
-def l2_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike | None = None) -> jax.Array:
+def l2_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike | None = None, xp: Any = jnp) -> jax.Array:
     """``f - y`` in 1/sr (``cos_i`` unused)."""
-    return jnp.asarray(f) - jnp.asarray(y)
+    return xp.asarray(f) - xp.asarray(y)
 
 
-def cosine_l2_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike) -> jax.Array:
+def cosine_l2_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike, xp: Any = jnp) -> jax.Array:
     """``(f - y) cos theta_i`` (Ngan et al. 2005): reflected radiance per unit irradiance."""
-    f = jnp.asarray(f)
-    return (f - jnp.asarray(y)) * _cos(cos_i, f)
+    f = xp.asarray(f)
+    return (f - xp.asarray(y)) * _cos(cos_i, f, xp)
 
 
-def _log1p_cos(v: jax.Array, c: jax.Array) -> jax.Array:
+def _log1p_cos(v: jax.Array, c: jax.Array, xp: Any = jnp) -> jax.Array:
     # Measured values can be slightly negative; v cos > -1 always holds for them, but a clamp at
     # -1 + eps keeps a wild model value from producing log(<= 0) during a line search.
-    x = jnp.maximum(v * c, -1.0 + jnp.finfo(v.dtype).eps)
-    return jnp.log1p(x)
+    x = xp.maximum(v * c, -1.0 + xp.finfo(v.dtype).eps)
+    return xp.log1p(x)
 
 
-def log_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike) -> jax.Array:
+def log_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike, xp: Any = jnp) -> jax.Array:
     """``ln(1 + f cos theta_i) - ln(1 + y cos theta_i)`` (Löw et al. 2012)."""
-    f = jnp.asarray(f)
-    return log_difference(f, jnp.asarray(y, dtype=f.dtype), _cos(cos_i, f))
+    f = xp.asarray(f)
+    return log_difference(f, xp.asarray(y, dtype=f.dtype), _cos(cos_i, f, xp), xp)
 
 
-def log_difference(f: jax.Array, y: jax.Array, c: jax.Array) -> jax.Array:
+def log_difference(f: jax.Array, y: jax.Array, c: jax.Array, xp: Any = jnp) -> jax.Array:
     """:func:`log_residuals` of values ``f, y`` and cosines ``c`` of one shape, element by element
     (any shape: the caller's, e.g. the flattened ``(N C,)`` values with their cosines repeated)."""
-    return _log1p_cos(f, c) - _log1p_cos(y, c)
+    return _log1p_cos(f, c, xp) - _log1p_cos(y, c, xp)
 
 
 def _relative_delta(y: jax.Array, xp: Any = jnp) -> jax.Array:
     return RELATIVE_FLOOR * xp.mean(xp.abs(y), axis=-2, keepdims=True) + xp.finfo(y.dtype).tiny
 
 
-def relative_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike | None = None) -> jax.Array:
+def relative_residuals(
+    f: ArrayLike, y: ArrayLike, cos_i: ArrayLike | None = None, xp: Any = jnp
+) -> jax.Array:
     """``(f - y) / (|y| + delta)``, ``delta = RELATIVE_FLOOR * mean |y|`` per channel."""
-    f = jnp.asarray(f)
-    y = jnp.asarray(y, dtype=f.dtype)
-    return (f - y) / (jnp.abs(y) + _relative_delta(y))
+    f = xp.asarray(f)
+    y = xp.asarray(y, dtype=f.dtype)
+    return (f - y) / (xp.abs(y) + _relative_delta(y, xp))
 
 
-def _cauchy(r: jax.Array, scale: float) -> jax.Array:
+def _cauchy(r: jax.Array, scale: float, xp: Any = jnp) -> jax.Array:
     """``c sign(r) sqrt(ln(1 + (r/c)^2))``, written as ``r sqrt(h(z))``, ``h(z) = ln(1 + z)/z``.
 
     ``h`` is smooth at ``z = 0`` (``h = 1 - z/2 + ...``) but ``log1p(z)/z`` is 0/0 there: the
@@ -126,14 +128,16 @@ def _cauchy(r: jax.Array, scale: float) -> jax.Array:
     """
     z = (r / scale) ** 2
     small = z < 1e-6
-    z_safe = jnp.where(small, jnp.ones_like(z), z)
-    h = jnp.where(small, 1.0 - 0.5 * z, jnp.log1p(z_safe) / z_safe)
-    return r * jnp.sqrt(h)
+    z_safe = xp.where(small, xp.ones_like(z), z)
+    h = xp.where(small, 1.0 - 0.5 * z, xp.log1p(z_safe) / z_safe)
+    return r * xp.sqrt(h)
 
 
-def cauchy_residuals(f: ArrayLike, y: ArrayLike, cos_i: ArrayLike, scale: float = CAUCHY_SCALE) -> jax.Array:
+def cauchy_residuals(
+    f: ArrayLike, y: ArrayLike, cos_i: ArrayLike, scale: float = CAUCHY_SCALE, xp: Any = jnp
+) -> jax.Array:
     """Robust log residual: ``sum r^2 = sum c^2 ln(1 + l^2 / c^2)`` with ``l`` the ``log`` residual."""
-    return _cauchy(log_residuals(f, y, cos_i), scale)
+    return _cauchy(log_residuals(f, y, cos_i, xp), scale, xp)
 
 
 _RESIDUALS: dict[str, Callable[..., jax.Array]] = {
@@ -158,11 +162,14 @@ def loss_residuals(
     y: ArrayLike,
     cos_i: ArrayLike,
     sqrt_weights: ArrayLike | None = None,
+    xp: Any = jnp,
 ) -> jax.Array:
-    """Residuals of the named loss, times ``sqrt(weights)`` when given; shape ``(N, C)``."""
-    r = _RESIDUALS[check_loss(loss)](f, y, cos_i)
+    """Residuals of the named loss, times ``sqrt(weights)`` when given; shape ``(N, C)``. ``xp``:
+    ``jax.numpy`` (traceable), or ``numpy`` for host code after a fit (no eager jax operation, each
+    a program to compile or load in a new process)."""
+    r = _RESIDUALS[check_loss(loss)](f, y, cos_i, xp=xp)
     if sqrt_weights is not None:
-        r = r * jnp.asarray(sqrt_weights, dtype=r.dtype)
+        r = r * xp.asarray(sqrt_weights, dtype=r.dtype)
     return r
 
 
