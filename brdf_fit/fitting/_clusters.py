@@ -30,13 +30,13 @@ the posterior alike:
   covariance, so that ``+-z sd`` intervals are the t intervals. It answers: how much would the
   estimate move if the instrument had measured other incidence angles of the same material -- the
   misfit's share of the uncertainty, with the noise's. :func:`brdf_fit.fit` refits the table
-  without each ring (the same compiled program, the ring's weights 0): where the misfit drives a
-  parameter along a curved ridge (n and ks of a surface seen without grazing angles) the
-  linearisation ``theta_(g) = theta_hat + (H - H_g)^-1 s_g`` (one Gauss-Newton step without ring
-  g, from the ring's score ``s_g = sum_{i in g} J_i^T r_i`` and curvature
+  without each ring (the same compiled program, the ring's weights 0, from the fit's answer): where
+  the misfit drives a parameter along a curved ridge (n and ks of a surface seen without grazing
+  angles) the linearisation ``theta_(g) = theta_hat + (H - H_g)^-1 s_g`` (one Gauss-Newton step
+  without ring g, from the ring's score ``s_g = sum_{i in g} J_i^T r_i`` and curvature
   ``H_g = sum_{i in g} J_i^T J_i``, :func:`ring_covariance`) follows the ridge's tangent far past
   where the objective turns up: on acryl_blue (Cornell, luminance) it gives n an sd of 230, the
-  refits 3.0.
+  refits 3.5.
 
 References
 ----------
