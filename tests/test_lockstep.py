@@ -414,3 +414,14 @@ def test_the_work_queue_stops_every_row_at_the_step_limit(queue_rows):
     _assert_same_solves(queued, _solve(spec, geom, u0, rows, chunk=64, max_steps=3))
     assert np.max(queued[2]) == 3
     assert np.sum(queued[1] == int(MAX_STEPS)) >= 10
+
+
+def test_rows_taken_for_the_solver_are_the_indexed_rows_and_a_run_of_them_a_view():
+    from brdf_fit.fitting._lockstep import _take_rows
+
+    v = np.arange(5 * 3 * 2, dtype=float).reshape(5, 3, 2)
+    for idx in ([0, 1, 2, 3, 4], [1, 2, 3], [3], [0, 2, 4], [2, 3, 3, 3], [4, 3], [1, 3, 2], []):
+        idx = np.asarray(idx, int)
+        np.testing.assert_array_equal(_take_rows(v, idx), v[idx])
+    assert np.shares_memory(_take_rows(v, np.arange(1, 4)), v)
+    assert not np.shares_memory(_take_rows(v, np.array([2, 3, 3])), v)

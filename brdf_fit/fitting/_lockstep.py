@@ -433,7 +433,7 @@ def solve_rows(
         device = devices[k % len(devices)]
         # one device: NumPy arguments go to jit as they are (its fast path)
         place = (lambda x: x) if len(devices) == 1 else (lambda x: jax.device_put(x, device))
-        return sel, place, place(_Rows(**{name: v[sel] for name, v in rows.items()}))
+        return sel, place, place(_Rows(**{name: _take_rows(v, sel) for name, v in rows.items()}))
 
     # every row starts pending: its first step evaluates the start (FusedLevenbergMarquardt.init)
     state = _Carry(
@@ -473,6 +473,15 @@ def solve_rows(
     finite = np.all(np.isfinite(u), axis=1) & np.isfinite(state.cost)
     code = np.where(finite, code, int(NONFINITE))
     return u, code.astype(np.int32), state.num_steps.astype(np.int32), state.cost
+
+
+def _take_rows(v: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``v[idx]``, as a view where ``idx`` is a run of consecutive rows (a batch's first solve, a
+    block of the work queue): a copy of the 16,384 x 64 values of a per-texel batch, and of their
+    weights, costs milliseconds each time."""
+    if idx.size and idx[-1] - idx[0] == idx.size - 1 and np.all(np.diff(idx) == 1):
+        return v[idx[0] : idx[-1] + 1]
+    return v[idx]
 
 
 def _scatter(state: Any, new: Any, idx: np.ndarray) -> None:
@@ -528,7 +537,12 @@ def fit_tables(
     def solve(theta, free, tables):
         fixed = np.where(free, 0.0, theta).astype(dtype)
         u0 = to_unconstrained(theta, free, lower=spec.n_lower)
-        rows = {"y": y[tables], "sqrt_w": sqrt_w[tables], "free": free, "fixed": fixed}
+        rows = {
+            "y": _take_rows(y, tables),
+            "sqrt_w": _take_rows(sqrt_w, tables),
+            "free": free,
+            "fixed": fixed,
+        }
         u, code, steps, cost = solve_rows(
             spec, geom, u0, rows, cfg.rtol, cfg.atol, max_steps, devices=devices
         )
