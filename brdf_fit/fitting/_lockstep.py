@@ -477,8 +477,9 @@ def solve_rows(
 
 def _take_rows(v: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """``v[idx]``, as a view where ``idx`` is a run of consecutive rows (a batch's first solve, a
-    block of the work queue): a copy of the 16,384 x 64 values of a per-texel batch, and of their
-    weights, costs milliseconds each time."""
+    block of the work queue, the full chunks of the start, active-set and answer programs): a copy
+    of the 16,384 x 64 values of a per-texel batch, and of their weights, costs milliseconds each
+    time."""
     if idx.size and idx[-1] - idx[0] == idx.size - 1 and np.all(np.diff(idx) == 1):
         return v[idx[0] : idx[-1] + 1]
     return v[idx]
@@ -659,8 +660,8 @@ def _by_tables(program, per_table, rows_all, tables, geom, free_user, fixed_vals
         sel = np.concatenate([part, np.repeat(part[-1:], size - part.size)])
         t = tables[sel]
         rows = _Rows(
-            y=y[t],
-            sqrt_w=sqrt_w[t],
+            y=_take_rows(y, t),
+            sqrt_w=_take_rows(sqrt_w, t),
             free=np.broadcast_to(free_user, (size, free_user.size)),
             fixed=np.broadcast_to(fixed_vals, (size, fixed_vals.size)),
         )
@@ -690,7 +691,7 @@ def _grid_starts(cfg, geom, y, sqrt_w, free_user, fixed_vals, m_grid, n_grid):
     calls = []  # all dispatched before any is read: the host gathers the next while one runs
     for part, size in _plan(np.arange(b), chunk, SMALL_TABLES):
         sel = np.concatenate([part, np.repeat(part[-1:], size - part.size)])
-        calls.append((part.size, run(geom, y[sel], sqrt_w[sel], *held)))
+        calls.append((part.size, run(geom, _take_rows(y, sel), _take_rows(sqrt_w, sel), *held)))
     theta0, real = ([np.asarray(out[i])[:n] for n, out in calls] for i in (0, 1))
     return np.concatenate(theta0), np.concatenate(real)
 
