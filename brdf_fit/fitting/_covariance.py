@@ -70,9 +70,13 @@ ILL_CONDITIONED = 1e8
 #: condition number is not finite, the caller computes the covariance again by the QR
 #: (:func:`gram_untrusted`).
 GRAM_CONDITION = 1e5
-#: Parameters up to which the batch solver's answers take the Gram route: its Cholesky and
-#: Jacobi SVD are unrolled over P (a program that grows like P^3, where LAPACK's QR does not).
-GRAM_MAX_PARAMETERS = 8
+#: Parameters up to which the batch solver's answers take the Gram route: its Cholesky, products
+#: and Jacobi SVD are written out over P, a program that grows like P^3 where LAPACK's QR does
+#: not. At P = 4 (one channel) it is the faster answer of many small tables; at P = 6 and 8 (two
+#: and three channels) it ran no faster than the QR's (fit_batch of 4,096 RGB tables of 64
+#: samples: 333 against 250 ms) and took 7-40 s longer to trace and compile (4,096 RGB tables:
+#: the first fit_batch 49 against 16 s).
+GRAM_MAX_PARAMETERS = 4
 #: Kinds of covariance ``fit(covariance=...)`` computes: ``"auto"`` is ``"rings"`` where the
 #: residuals are structured and ``"robust"`` elsewhere (:func:`brdf_fit.fit`); ``"rings"`` is the
 #: covariance over incidence angles of :func:`brdf_fit.fitting.misfit_covariance` (one table of
