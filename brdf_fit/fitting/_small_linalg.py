@@ -73,8 +73,10 @@ MAX_SWEEPS = 30
 #: (its row of R set to 0): the column is dependent on the ones before it to working precision of
 #: the Gram matrix, whose rounding alone leaves pivots of this size (Higham 2002, ch. 10).
 PIVOT_EPS = 64
-#: Up to this size the Jacobi sweeps are unrolled over their P (P - 1) / 2 column pairs.
-UNROLLED_PAIRS_P = 8
+#: Up to this size the Jacobi sweeps are unrolled over their P (P - 1) / 2 column pairs: the
+#: P of the batch answers' Gram route (:data:`brdf_fit.fitting._covariance.GRAM_MAX_PARAMETERS`);
+#: at P = 8 the unrolled sweeps alone took 5 s to compile.
+UNROLLED_PAIRS_P = 4
 
 
 def householder_r(a: jax.Array) -> jax.Array:
