@@ -309,21 +309,21 @@ def test_the_n_limit_retry_never_makes_an_answer_worse(texels, monkeypatch):
 def test_tables_of_more_parameters_than_the_gram_routes_limit_are_answered_by_the_qr(monkeypatch):
     """Three channels (P = 8) are past GRAM_MAX_PARAMETERS: the answers come from the QR program
     alone, whose size does not grow like P^3 (the written-out Gram route took 25 s to trace and
-    compile for a fit_batch of six RGB texels). The same texels as tests/test_maps_export.py's
-    fitted maps, so that the programs are those of that file."""
+    compile for a fit_batch of six RGB texels). The shapes of the five texels that
+    tests/test_maps_export.py fits as maps, so that the programs are those of that file."""
     wi, wo = synthetic.random_pairs(24, seed=4)
     truth = bf.CookTorrance(m=0.2, kd=[0.2, 0.3, 0.1], ks=[0.5, 0.4, 0.6], n=1.5)
     values = np.asarray(bf.evaluate(truth, wi, wo))
-    tables = np.stack([values, values * 1.1])
+    tables = np.stack([values * (1 + 0.1 * k) for k in range(5)])
     programs = []
     answer_program = _lockstep._answer_program
     monkeypatch.setattr(
         _lockstep, "_answer_program", lambda cfg: programs.append(cfg.gram) or answer_program(cfg)
     )
-    res = bf.fit_batch(tables, wi, wo, channels=["R", "G", "B"])
+    res = bf.fit_batch(tables, wi, wo, channels=["R", "G", "B"], weights=np.ones_like(tables))
     assert res.theta.shape[1] == 8 > _lockstep.GRAM_MAX_PARAMETERS
     assert programs == [False]
-    assert list(res.status) == ["converged", "converged"]
+    assert list(res.status) == ["converged"] * 5
     assert np.all(np.isfinite(res.stderr_vector)) and np.all(res.stderr_vector < 1e-6)
 
 
