@@ -25,6 +25,9 @@
     interleaved, medians, fits within 1 % of the cost at the truth counted on both sides, the
     time of each stage of the lockstep solver (:mod:`brdf_fit.fitting._lockstep`), and the size
     (HLO instructions) and compile time of its step program.
+(g) Per-texel fits of RGB texels (that recipe in three channels; 8 parameters, as a captured
+    colour texture has): the first call, which compiles the programs of its shapes, and the warm
+    runs with their stages. The peer has no RGB mode.
 
 Medians of several runs. Prints a table and writes JSON (``--json``, default ``bench_fit.json`` in
 the current folder; ``bench_*.json`` is git-ignored). Run: ``python scripts/bench_fit.py``.
@@ -529,6 +532,45 @@ def peer_texels(n_texels: int = 16384, n_samples: int = 64, seed: int = 777):
     return wi, wo, y[..., None], 0.5 * np.sum((f - y) ** 2, axis=1)
 
 
+def rgb_texels(n_texels: int = 4096, n_samples: int = 64, seed: int = 778):
+    """:func:`peer_texels`'s recipe in three channels (kd and ks of each channel drawn on their
+    own from the same ranges): ``wi, wo, y (T, S, 3)`` and the L2 cost at the truth per texel."""
+    rng = np.random.default_rng(seed)
+    wi, wo = peer_directions(rng, n_samples, 0.1), peer_directions(rng, n_samples, 0.1)
+    m, n = rng.uniform(0.1, 0.5, n_texels), rng.uniform(1.3, 2.0, n_texels)
+    kd, ks = rng.uniform(0.05, 0.5, (n_texels, 3)), rng.uniform(0.2, 0.9, (n_texels, 3))
+    f = np.stack(
+        [
+            np.asarray(bf.evaluate(bf.CookTorrance(m=m[t], n=n[t], kd=list(kd[t]), ks=list(ks[t])), wi, wo))
+            for t in range(n_texels)
+        ]
+    )
+    y = f * np.exp(0.02 * rng.standard_normal(f.shape))
+    return wi, wo, y, 0.5 * np.sum((f - y) ** 2, axis=(1, 2))
+
+
+def bench_rgb_texels(n_texels: int, repeats: int) -> dict:
+    """Per-texel fits of RGB texels (P = 8, the case of a captured colour texture): the first
+    call (compiling every program of its shapes) and the warm runs, with the stages."""
+    wi, wo, values, cost_truth = rgb_texels(n_texels)
+    run = lambda: fit_batch(values, wi, wo, channels=["R", "G", "B"], loss="l2")  # noqa: E731
+    t0 = time.perf_counter()
+    res = run()
+    first = time.perf_counter() - t0
+    t_warm, runs, res = median_time(run, repeats)
+    stages = lockstep_stages(values, wi, wo, ("R", "G", "B"))
+    return {
+        "n_texels": n_texels,
+        "n_samples": int(values.shape[1]),
+        "first_call_s": first,
+        "fit_batch_s": t_warm,
+        "fit_batch_runs_s": runs,
+        "good": int(np.sum(res.cost <= 1.01 * cost_truth + 1e-12)),
+        "mean_steps": float(np.mean(res.steps)),
+        "stages_s": stages,
+    }
+
+
 def run_ceres_texel(binary: Path, repeats: int) -> dict:
     """``ct_ceres texel REPEATS``: its median wall time, mean iterations and good fits."""
     import subprocess
@@ -545,7 +587,7 @@ def run_ceres_texel(binary: Path, repeats: int) -> dict:
     }
 
 
-def lockstep_stages(values, wi, wo) -> dict:
+def lockstep_stages(values, wi, wo, channels=("Y",)) -> dict:
     """Seconds in each compiled stage of one fit_batch (each call waited for, so a little slower
     than the run it describes), and the number of calls."""
     from brdf_fit.fitting import _lockstep
@@ -580,7 +622,7 @@ def lockstep_stages(values, wi, wo) -> dict:
     _lockstep._answer_program = lambda cfg: timed("answer", saved[3](cfg))
     try:
         t0 = time.perf_counter()
-        fit_batch(values, wi, wo, channels=["Y"], loss="l2")
+        fit_batch(values, wi, wo, channels=list(channels), loss="l2")
         spent["total"] = time.perf_counter() - t0
     finally:
         _lockstep._programs, _lockstep._grid_starts, _lockstep._active_program, _lockstep._answer_program = (
@@ -666,6 +708,17 @@ def bench_peer_texels(binary: Path | None, n_texels: int, repeats: int) -> dict:
     return out
 
 
+def report_rgb(g: dict) -> list[str]:
+    stages = {k: v for k, v in g["stages_s"].items() if not k.endswith("calls")}
+    return [
+        f"\n(g) per-texel RGB (the peer's recipe in three channels, P = 8), {g['n_texels']} x "
+        f"{g['n_samples']}, L2: first call {g['first_call_s']:.1f} s, then {g['fit_batch_s']:.3f} s "
+        f"(median of {len(g['fit_batch_runs_s'])}), {g['good']} within 1 % of the cost at the truth, "
+        f"{g['mean_steps']:.1f} steps on average",
+        "  stages: " + ", ".join(f"{k} {v:.3f} s" for k, v in stages.items()),
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=100_000)
@@ -679,6 +732,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-batch", action="store_true")
     ap.add_argument("--only-texels", action="store_true", help="run (f) alone")
     ap.add_argument("--only-cli", action="store_true", help="run (e) alone")
+    ap.add_argument("--only-rgb", action="store_true", help="run (g) alone")
+    ap.add_argument("--rgb-texels", type=int, default=4096, help="RGB per-texel fits (g)")
     ap.add_argument("--texels", type=int, default=16384, help="per-texel fits (d): texels of 64 samples")
     args = ap.parse_args(argv)
 
@@ -693,6 +748,11 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(e, indent=1))
         args.json.write_text(json.dumps({"cli": e}, indent=2) + "\n")
         return 0
+    if args.only_rgb:
+        g = bench_rgb_texels(args.rgb_texels, args.repeats)
+        print("\n".join(report_rgb(g)))
+        args.json.write_text(json.dumps({"rgb_texels": g}, indent=2) + "\n")
+        return 0
     a = bench_one(args.samples, args.repeats)
     b = None
     if not args.skip_batch:
@@ -701,6 +761,7 @@ def main(argv: list[str] | None = None) -> int:
     d = bench_texels(args.texels, 64, min(args.loop_subset, args.texels), max(1, args.repeats // 2))
     e = bench_cli(args.repeats)
     f = bench_peer_texels(find_ceres(args.ceres), args.texels, args.repeats)
+    g = bench_rgb_texels(args.rgb_texels, args.repeats)
     print("\n".join(report(a, b, args.repeats)))
     if "ratios" in c:
         print(
@@ -763,6 +824,8 @@ def main(argv: list[str] | None = None) -> int:
             f"compiled in {sp[name]['compile_s']:.2f} s"
         )
 
+    print("\n".join(report_rgb(g)))
+
     doc = {
         "python": sys.version.split()[0],
         "platform": platform.platform(),
@@ -774,6 +837,7 @@ def main(argv: list[str] | None = None) -> int:
         "texels": d,
         "cli": e,
         "peer_texels": f,
+        "rgb_texels": g,
     }
     args.json.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"\nwrote {args.json}")
