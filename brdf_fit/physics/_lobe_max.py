@@ -55,20 +55,43 @@ def _eval(m: float, geometry: str, ti, to, ph) -> np.ndarray:
     )
 
 
-def _golden(fn, a: float, b: float, iterations: int = 60) -> tuple[float, float]:
-    """Maximum of a unimodal ``fn`` (scalar -> scalar) on [a, b]: (argmax, max) by golden section."""
+@partial(jax.jit, static_argnames=("geometry", "axis", "iterations"))
+def _line_max(m, x, a, b, geometry: str, axis: int, iterations: int):
+    """``(argmax, max)`` over ``t`` in [a, b] of the lobe at the angles ``x = (theta_i, theta_o,
+    phi)`` with ``x[axis] = t``, taken as unimodal there: golden-section search (Kiefer 1953), its
+    ``iterations`` steps in one ``fori_loop`` (one call, not one per trial point)."""
+
+    def f(t):
+        y = x.at[axis].set(t)
+        return _lobe(m, y[0:1], y[1:2], y[2:3], geometry)[0]
+
+    def step(_, s):
+        a, b, x1, x2, f1, f2 = s
+        # f1 >= f2: the maximum lies in [a, x2], where x2 becomes x1 and a new x1 is tried; else
+        # in [x1, b], where x1 becomes x2 and a new x2 is tried (a NaN f1 takes the second way)
+        left = f1 >= f2
+        b, a = jnp.where(left, x2, b), jnp.where(left, a, x1)
+        new = jnp.where(left, b - _GOLDEN * (b - a), a + _GOLDEN * (b - a))
+        f_new = f(new)
+        return (
+            a,
+            b,
+            jnp.where(left, new, x2),
+            jnp.where(left, x1, new),
+            jnp.where(left, f_new, f2),
+            jnp.where(left, f1, f_new),
+        )
+
     x1, x2 = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
-    f1, f2 = fn(x1), fn(x2)
-    for _ in range(iterations):
-        if f1 >= f2:
-            b, x2, f2 = x2, x1, f1
-            x1 = b - _GOLDEN * (b - a)
-            f1 = fn(x1)
-        else:
-            a, x1, f1 = x1, x2, f2
-            x2 = a + _GOLDEN * (b - a)
-            f2 = fn(x2)
-    return (x1, f1) if f1 >= f2 else (x2, f2)
+    _, _, x1, x2, f1, f2 = jax.lax.fori_loop(0, iterations, step, (a, b, x1, x2, f(x1), f(x2)))
+    first = f1 >= f2
+    return jnp.where(first, x1, x2), jnp.where(first, f1, f2)
+
+
+def _golden(m: float, geometry: str, x: list[float], axis: int, a: float, b: float, iterations: int):
+    """:func:`_line_max` as Python floats."""
+    t, v = _line_max(m, np.asarray(x, np.float64), np.float64(a), np.float64(b), geometry, axis, iterations)
+    return float(t), float(v)
 
 
 def _edge_max(m, geometry, fixed: float, lo: float, hi: float, light_edge: bool) -> float:
@@ -79,18 +102,14 @@ def _edge_max(m, geometry, fixed: float, lo: float, hi: float, light_edge: bool)
         # Samples far finer than the lobe (its width in theta is about 2 m).
         count = int(min(200_001, max(4097, 16.0 * (hi - lo) / m)))
         t = np.linspace(lo, hi, count)
-
-    def f(x):
-        x = np.asarray(x, dtype=np.float64)
-        ti, to = (np.full_like(x, fixed), x) if light_edge else (x, np.full_like(x, fixed))
-        return _eval(m, geometry, ti, to, np.full_like(x, math.pi))
-
-    v = f(t)
+    ti, to = (np.full_like(t, fixed), t) if light_edge else (t, np.full_like(t, fixed))
+    v = _eval(m, geometry, ti, to, np.full_like(t, math.pi))
     k = int(np.argmax(v))
     best = float(v[k])
     if len(t) > 1:
         a, b = t[max(k - 1, 0)], t[min(k + 1, len(t) - 1)]
-        best = max(best, _golden(lambda x: float(f(np.array([x]))[0]), float(a), float(b))[1])
+        x, axis = ([fixed, 0.0, math.pi], 1) if light_edge else ([0.0, fixed, math.pi], 0)
+        best = max(best, _golden(m, geometry, x, axis, float(a), float(b), 60)[1])
     return best
 
 
@@ -109,13 +128,7 @@ def _grid_max(m, geometry, light, view, count: int = 41) -> float:
             a, b = max(lo, x[j] - step), min(hi, x[j] + step)
             if b <= a:
                 continue
-
-            def f(t, j=j):
-                y = list(x)
-                y[j] = t
-                return float(_eval(m, geometry, *([np.array([c]) for c in y]))[0])
-
-            t, val = _golden(f, float(a), float(b), iterations=40)
+            t, val = _golden(m, geometry, x, j, float(a), float(b), 40)
             if val > best:
                 best, x[j] = val, t
     return best
