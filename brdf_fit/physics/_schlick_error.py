@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from functools import partial
 from typing import Any
 
 import jax
@@ -142,15 +143,9 @@ def conductor_schlick_error(
             f"got {theta_range_deg}"
         )
 
-    def abs_err(t: np.ndarray) -> np.ndarray:
-        return np.abs(conductor_schlick_error_curve(t, eta, k)[2])
-
-    def rel_err(t: np.ndarray) -> np.ndarray:
-        exact, _, diff = conductor_schlick_error_curve(t, eta, k)
-        return np.abs(diff) / np.maximum(exact, np.finfo(np.float64).tiny)
-
-    t_abs, e_abs = _maximise(abs_err, lo, hi)
-    t_rel, e_rel = _maximise(rel_err, lo, hi)
+    f0 = conductor_f0(eta, k)
+    t_abs, e_abs = _maximise(_conductor_curves, (eta, k, f0), False, lo, hi)
+    t_rel, e_rel = _maximise(_conductor_curves, (eta, k, f0), True, lo, hi)
     return SchlickError(
         side="outside",
         n_i=1.0,
@@ -165,16 +160,8 @@ def conductor_schlick_error(
 
 
 def _side(n_i: float, n_t: float, side: str, lo: float, hi: float) -> SchlickError:
-    def abs_err(t: np.ndarray) -> np.ndarray:
-        return np.abs(schlick_error_curve(t, n_i, n_t)[2])
-
-    def rel_err(t: np.ndarray) -> np.ndarray:
-        exact, _, diff = schlick_error_curve(t, n_i, n_t)
-        # R_exact > 0 for n_i != n_t; the floor only guards the degenerate index-matched case.
-        return np.abs(diff) / np.maximum(exact, np.finfo(np.float64).tiny)
-
-    t_abs, e_abs = _maximise(abs_err, lo, hi)
-    t_rel, e_rel = _maximise(rel_err, lo, hi)
+    t_abs, e_abs = _maximise(_curves, (float(n_i), float(n_t)), False, lo, hi)
+    t_rel, e_rel = _maximise(_curves, (float(n_i), float(n_t)), True, lo, hi)
     critical = math.degrees(math.asin(n_t / n_i)) if n_i > n_t else None
     return SchlickError(
         side=side,
@@ -189,29 +176,63 @@ def _side(n_i: float, n_t: float, side: str, lo: float, hi: float) -> SchlickErr
     )
 
 
-def _maximise(fn, lo: float, hi: float) -> tuple[float, float]:
-    """Global maximum of a piecewise-smooth ``fn`` on ``[lo, hi]``: dense scan, then golden section
-    on the bracket around the best sample (the error curves have one or two bumps, and a kink at
-    the critical angle, which the bracket search handles: the function is unimodal there)."""
-    if hi <= lo:
-        return lo, float(fn(np.array([lo]))[0])
-    t = np.linspace(lo, hi, _SCAN_SAMPLES)
-    e = fn(t)
-    k = int(np.argmax(e))
-    a, b = t[max(k - 1, 0)], t[min(k + 1, len(t) - 1)]
-    best_t, best_e = float(t[k]), float(e[k])
+def _error(curves, params, relative: bool, theta_deg):
+    """``|R_schlick - R_exact|`` at ``theta_deg``, divided by ``R_exact`` where ``relative``
+    (``R_exact > 0`` for ``n_i != n_t``; the floor only guards the degenerate index-matched case)."""
+    import jax.numpy as jnp
+
+    exact, approx = curves(jnp.cos(jnp.radians(theta_deg)), *params)
+    err = jnp.abs(approx - exact)
+    return err / jnp.maximum(exact, jnp.finfo(exact.dtype).tiny) if relative else err
+
+
+@partial(jax.jit, static_argnames=("curves", "relative"))
+def _scan(curves, params, relative: bool, theta_deg):
+    return _error(curves, params, relative, theta_deg)
+
+
+@partial(jax.jit, static_argnames=("curves", "relative"))
+def _golden(curves, params, relative: bool, a, b):
+    """Golden-section search for the maximum of the error on [a, b] (Kiefer 1953): its 60 steps
+    in one ``fori_loop``; ``(x1, f1, x2, f2)``, the last two points."""
+    import jax.numpy as jnp
+
     g = (math.sqrt(5.0) - 1.0) / 2.0
+
+    def f(t):
+        return _error(curves, params, relative, t)
+
+    def step(_, s):
+        a, b, x1, x2, f1, f2 = s
+        # f1 >= f2: the maximum lies in [a, x2], where x2 becomes x1 and a new x1 is tried; else
+        # in [x1, b], where x1 becomes x2 and a new x2 is tried (a NaN f1 takes the second way)
+        left = f1 >= f2
+        b, a = jnp.where(left, x2, b), jnp.where(left, a, x1)
+        new = jnp.where(left, b - g * (b - a), a + g * (b - a))
+        f_new = f(new)
+        x1, x2 = jnp.where(left, new, x2), jnp.where(left, x1, new)
+        return a, b, x1, x2, jnp.where(left, f_new, f2), jnp.where(left, f1, f_new)
+
     x1, x2 = b - g * (b - a), a + g * (b - a)
-    f1, f2 = (float(v) for v in fn(np.array([x1, x2])))
-    for _ in range(60):
-        if f1 >= f2:
-            b, x2, f2 = x2, x1, f1
-            x1 = b - g * (b - a)
-            f1 = float(fn(np.array([x1]))[0])
-        else:
-            a, x1, f1 = x1, x2, f2
-            x2 = a + g * (b - a)
-            f2 = float(fn(np.array([x2]))[0])
+    _, _, x1, x2, f1, f2 = jax.lax.fori_loop(0, 60, step, (a, b, x1, x2, f(x1), f(x2)))
+    return x1, f1, x2, f2
+
+
+def _maximise(curves, params: tuple[float, ...], relative: bool, lo: float, hi: float) -> tuple[float, float]:
+    """Global maximum over ``[lo, hi]`` (degrees) of the piecewise-smooth error of Schlick's form
+    (:func:`_error` of ``curves(cos, *params) -> (exact, schlick)``): dense scan, then golden
+    section on the bracket around the best sample (the error curves have one or two bumps, and a
+    kink at the critical angle, which the bracket search handles: the function is unimodal there)."""
+    params = tuple(np.float64(p) for p in params)
+    with jax.enable_x64(True):
+        if hi <= lo:
+            return lo, float(_scan(curves, params, relative, np.array([lo], np.float64))[0])
+        t = np.linspace(lo, hi, _SCAN_SAMPLES)
+        e = np.asarray(_scan(curves, params, relative, t))
+        k = int(np.argmax(e))
+        a, b = t[max(k - 1, 0)], t[min(k + 1, len(t) - 1)]
+        best_t, best_e = float(t[k]), float(e[k])
+        x1, f1, x2, f2 = (float(v) for v in _golden(curves, params, relative, np.float64(a), np.float64(b)))
     for x, f in ((x1, f1), (x2, f2)):
         if f > best_e:
             best_t, best_e = x, f
