@@ -34,10 +34,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from brdf_fit.physics._cook_torrance import CookTorrance
+from brdf_fit.physics._golden import golden_max
 
 __all__ = ["specular_lobe_max"]
-
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 @partial(jax.jit, static_argnames="geometry")
@@ -58,32 +57,13 @@ def _eval(m: float, geometry: str, ti, to, ph) -> np.ndarray:
 @partial(jax.jit, static_argnames=("geometry", "axis", "iterations"))
 def _line_max(m, x, a, b, geometry: str, axis: int, iterations: int):
     """``(argmax, max)`` over ``t`` in [a, b] of the lobe at the angles ``x = (theta_i, theta_o,
-    phi)`` with ``x[axis] = t``, taken as unimodal there: golden-section search (Kiefer 1953), its
-    ``iterations`` steps in one ``fori_loop`` (one call, not one per trial point)."""
+    phi)`` with ``x[axis] = t``, taken as unimodal there (:func:`~brdf_fit.physics._golden.golden_max`)."""
 
     def f(t):
         y = x.at[axis].set(t)
         return _lobe(m, y[0:1], y[1:2], y[2:3], geometry)[0]
 
-    def step(_, s):
-        a, b, x1, x2, f1, f2 = s
-        # f1 >= f2: the maximum lies in [a, x2], where x2 becomes x1 and a new x1 is tried; else
-        # in [x1, b], where x1 becomes x2 and a new x2 is tried (a NaN f1 takes the second way)
-        left = f1 >= f2
-        b, a = jnp.where(left, x2, b), jnp.where(left, a, x1)
-        new = jnp.where(left, b - _GOLDEN * (b - a), a + _GOLDEN * (b - a))
-        f_new = f(new)
-        return (
-            a,
-            b,
-            jnp.where(left, new, x2),
-            jnp.where(left, x1, new),
-            jnp.where(left, f_new, f2),
-            jnp.where(left, f1, f_new),
-        )
-
-    x1, x2 = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
-    _, _, x1, x2, f1, f2 = jax.lax.fori_loop(0, iterations, step, (a, b, x1, x2, f(x1), f(x2)))
+    x1, f1, x2, f2 = golden_max(f, a, b, iterations)
     first = f1 >= f2
     return jnp.where(first, x1, x2), jnp.where(first, f1, f2)
 

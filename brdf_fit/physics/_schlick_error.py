@@ -30,6 +30,7 @@ from brdf_fit.physics._fresnel import (
     fresnel_schlick,
     r0_from_ior,
 )
+from brdf_fit.physics._golden import golden_max
 
 __all__ = [
     "SchlickError",
@@ -193,29 +194,9 @@ def _scan(curves, params, relative: bool, theta_deg):
 
 @partial(jax.jit, static_argnames=("curves", "relative"))
 def _golden(curves, params, relative: bool, a, b):
-    """Golden-section search for the maximum of the error on [a, b] (Kiefer 1953): its 60 steps
-    in one ``fori_loop``; ``(x1, f1, x2, f2)``, the last two points."""
-    import jax.numpy as jnp
-
-    g = (math.sqrt(5.0) - 1.0) / 2.0
-
-    def f(t):
-        return _error(curves, params, relative, t)
-
-    def step(_, s):
-        a, b, x1, x2, f1, f2 = s
-        # f1 >= f2: the maximum lies in [a, x2], where x2 becomes x1 and a new x1 is tried; else
-        # in [x1, b], where x1 becomes x2 and a new x2 is tried (a NaN f1 takes the second way)
-        left = f1 >= f2
-        b, a = jnp.where(left, x2, b), jnp.where(left, a, x1)
-        new = jnp.where(left, b - g * (b - a), a + g * (b - a))
-        f_new = f(new)
-        x1, x2 = jnp.where(left, new, x2), jnp.where(left, x1, new)
-        return a, b, x1, x2, jnp.where(left, f_new, f2), jnp.where(left, f1, f_new)
-
-    x1, x2 = b - g * (b - a), a + g * (b - a)
-    _, _, x1, x2, f1, f2 = jax.lax.fori_loop(0, 60, step, (a, b, x1, x2, f(x1), f(x2)))
-    return x1, f1, x2, f2
+    """The error's maximum on [a, b] refined by 60 golden-section steps
+    (:func:`~brdf_fit.physics._golden.golden_max`): ``(x1, f1, x2, f2)``."""
+    return golden_max(lambda t: _error(curves, params, relative, t), a, b, 60)
 
 
 def _maximise(curves, params: tuple[float, ...], relative: bool, lo: float, hi: float) -> tuple[float, float]:
