@@ -256,14 +256,18 @@ def brdf_function(plan: Plan) -> list[str]:
             "    float tan2_h = dot(hxy, hxy) * inv_hz2;",
             "    float sec2_h = len2 * inv_hz2; // 1 / cos^2(theta_h)",
         ]
+        # D / 4 in one form, its 1 / m^2 and 1 / (4 pi m^2) the plan's constants, or per fragment
+        # from Toksvig's m'^2
+        inv_m2, d_scale = "BRDF_INV_M2", "BRDF_D_SCALE"
         if toksvig:
             L += [
                 f"    float m2 = {toksvig_beckmann_m2_glsl('BRDF_M2', 'na')}; "
                 "// Toksvig m'^2 = m^2 + 2 (1 - |Na|) / |Na| (brdf_fit.physics._toksvig)",
-                f"    float d = exp(-tan2_h / m2) * sec2_h * sec2_h / ({lit(4.0 * math.pi)} * m2); // D / 4",
+                "    float inv_m2 = 1.0 / m2;",
+                f"    float d_scale = inv_m2 * {lit(1.0 / (4.0 * math.pi))};",
             ]
-        else:
-            L.append("    float d = BRDF_D_SCALE * exp(-tan2_h * BRDF_INV_M2) * sec2_h * sec2_h; // D / 4")
+            inv_m2, d_scale = "inv_m2", "d_scale"
+        L.append(f"    float d = {d_scale} * exp(-tan2_h * {inv_m2}) * sec2_h * sec2_h; // D / 4")
         if geom:
             L.append("    float g = min(1.0, 2.0 * hz * min(cos_i, cos_o) / o_dot_h); // V-cavity G")
             L.append("    float lobe = d * g / (cos_i * cos_o);")

@@ -20,6 +20,7 @@ from functools import partial
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
@@ -180,8 +181,6 @@ def _side(n_i: float, n_t: float, side: str, lo: float, hi: float) -> SchlickErr
 def _error(curves, params, relative: bool, theta_deg):
     """``|R_schlick - R_exact|`` at ``theta_deg``, divided by ``R_exact`` where ``relative``
     (``R_exact > 0`` for ``n_i != n_t``; the floor only guards the degenerate index-matched case)."""
-    import jax.numpy as jnp
-
     exact, approx = curves(jnp.cos(jnp.radians(theta_deg)), *params)
     err = jnp.abs(approx - exact)
     return err / jnp.maximum(exact, jnp.finfo(exact.dtype).tiny) if relative else err
