@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import signal
 import struct
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,13 @@ FUZZ = settings(
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
-_TMP = Path(tempfile.mkdtemp(prefix="brdf_fuzz_"))
+
+
+@pytest.fixture(scope="module")
+def scratch(tmp_path_factory) -> Path:
+    """The folder of the files the readers are given (pytest's temporary folders, which it
+    removes in turn): module-scoped, as hypothesis runs many examples per test function."""
+    return tmp_path_factory.mktemp("fuzz")
 
 
 @contextlib.contextmanager
@@ -73,8 +78,8 @@ def corrupted(draw, original: bytes) -> bytes:
     return bytes(data)
 
 
-def _check(data: bytes, suffix: str, **options) -> None:
-    p = _TMP / f"fuzz{suffix}"
+def _check(folder: Path, data: bytes, suffix: str, **options) -> None:
+    p = folder / f"fuzz{suffix}"
     p.write_bytes(data)
     with _no_hang():
         try:
@@ -94,7 +99,7 @@ def _trimmed_astm(measured, name: str, rows: int) -> bytes:
 
 
 @pytest.fixture(scope="module")
-def originals(measured):
+def originals(measured, scratch):
     rgb = (measured / "cornell-pcg" / "krylon_blue_RGB.astm").read_bytes()
     spectral = _trimmed_astm(measured, "krylon_blue.astm", 120)
     table = data_loaders.load(measured / "cornell-pcg" / "garnet_red_RGB.astm").subset(np.arange(40))
@@ -111,19 +116,19 @@ def originals(measured):
     from data_loaders.pbrt import write_pbrt_brdf
 
     s = data_loaders.load(measured / "cornell-pcg" / "acryl_blue.astm").subset(np.arange(30))
-    write_pbrt_brdf(_TMP / "orig.brdf", s, force=True)
-    table.save(_TMP / "orig.npz", force=True)
+    write_pbrt_brdf(scratch / "orig.brdf", s, force=True)
+    table.save(scratch / "orig.npz", force=True)
     return {
         "rgb": rgb,
         "spectral": spectral,
         "csv": csv.encode(),
-        "pbrt": (_TMP / "orig.brdf").read_bytes(),
-        "npz": (_TMP / "orig.npz").read_bytes(),
+        "pbrt": (scratch / "orig.brdf").read_bytes(),
+        "npz": (scratch / "orig.npz").read_bytes(),
         "fit": (measured / "bbm-published-fits" / "ngan_cooktorrance.fit").read_bytes(),
     }
 
 
-def test_originals_load(originals):
+def test_originals_load(originals, scratch):
     for key, suffix in (
         ("rgb", ".astm"),
         ("spectral", ".astm"),
@@ -131,45 +136,45 @@ def test_originals_load(originals):
         ("pbrt", ".brdf"),
         ("npz", ".npz"),
     ):
-        p = _TMP / f"ok{suffix}"
+        p = scratch / f"ok{suffix}"
         p.write_bytes(originals[key])
         assert data_loaders.load(p).n_samples > 0
 
 
 @FUZZ
 @given(data=st.data())
-def test_fuzz_cornell_rgb(originals, data):
-    _check(data.draw(corrupted(originals["rgb"])), ".astm")
+def test_fuzz_cornell_rgb(originals, scratch, data):
+    _check(scratch, data.draw(corrupted(originals["rgb"])), ".astm")
 
 
 @FUZZ
 @given(data=st.data())
-def test_fuzz_cornell_spectral(originals, data):
-    _check(data.draw(corrupted(originals["spectral"])), ".astm")
+def test_fuzz_cornell_spectral(originals, scratch, data):
+    _check(scratch, data.draw(corrupted(originals["spectral"])), ".astm")
 
 
 @FUZZ
 @given(data=st.data())
-def test_fuzz_csv(originals, data):
-    _check(data.draw(corrupted(originals["csv"])), ".csv")
+def test_fuzz_csv(originals, scratch, data):
+    _check(scratch, data.draw(corrupted(originals["csv"])), ".csv")
 
 
 @FUZZ
 @given(data=st.data())
-def test_fuzz_pbrt(originals, data):
-    _check(data.draw(corrupted(originals["pbrt"])), ".brdf")
+def test_fuzz_pbrt(originals, scratch, data):
+    _check(scratch, data.draw(corrupted(originals["pbrt"])), ".brdf")
 
 
 @settings(FUZZ, max_examples=25)
 @given(data=st.data())
-def test_fuzz_npz(originals, data):
-    _check(data.draw(corrupted(originals["npz"])), ".npz")
+def test_fuzz_npz(originals, scratch, data):
+    _check(scratch, data.draw(corrupted(originals["npz"])), ".npz")
 
 
 @settings(FUZZ, max_examples=25)
 @given(data=st.data())
-def test_fuzz_bbm_fits(originals, data):
-    p = _TMP / "fuzz.fit"
+def test_fuzz_bbm_fits(originals, scratch, data):
+    p = scratch / "fuzz.fit"
     p.write_bytes(data.draw(corrupted(originals["fit"])))
     with _no_hang():
         try:
