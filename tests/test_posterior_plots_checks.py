@@ -1,4 +1,5 @@
-"""The corner plot's layout and overlays, and the posterior predictive check's figure.
+"""The corner plot's layout and overlays, the trace plot's envelope of long chains, and the
+posterior predictive check's figure.
 
 The plotting functions are exercised on hand-made inputs (Gaussian samples, a Laplace
 approximation whose scale is set by the test, a PosteriorChecks with known outside values), and
@@ -17,7 +18,7 @@ from brdf_fit._errors import BRDFFitError
 from brdf_fit.uncertainty import posterior
 from brdf_fit.uncertainty._checks import PosteriorChecks
 from brdf_fit.uncertainty._laplace import LaplaceApproximation
-from brdf_fit.uncertainty._plots import corner_plot, predictive_plot
+from brdf_fit.uncertainty._plots import _envelope, corner_plot, predictive_plot, trace_plot
 
 NAMES = ("m", "n", "kd[Y]", "ks[Y]", "sigma")
 MEAN = np.array([0.2, 1.5, 0.3, 0.5, 0.03])
@@ -210,3 +211,43 @@ def test_posterior_predictive(post, tmp_path):
     post.predictive(path, force=True)
     with pytest.raises(BRDFFitError, match="no checks"):
         replace(post, checks=None).predictive()
+
+
+def test_the_envelope_keeps_each_runs_extremes_at_their_steps_in_their_order():
+    """Against a loop over the runs of ``ceil(n / bins)`` steps: each run's lowest and highest
+    value, at their steps, the earlier first; the last run shorter than the others."""
+    rng = np.random.default_rng(5)
+    path = np.cumsum(rng.standard_normal((1003, 3)), axis=0)
+    steps, values = _envelope(path, 10)
+    per = 101
+    assert steps.shape == values.shape == (20, 3)
+    for w in range(3):
+        for b in range(10):
+            run = path[b * per : (b + 1) * per, w]
+            lo, hi = b * per + int(np.argmin(run)), b * per + int(np.argmax(run))
+            assert list(steps[2 * b : 2 * b + 2, w]) == sorted([lo, hi]), (w, b)
+        np.testing.assert_array_equal(values[:, w], path[steps[:, w], w])
+
+
+def test_a_long_chains_trace_plot_looks_like_the_plot_of_every_step(monkeypatch):
+    """The envelope's picture against that of every step of every walker (TRACE_BINS out of
+    reach): the same pixels to within the antialiasing of the lines."""
+    import io
+
+    from PIL import Image
+
+    import brdf_fit.uncertainty._plots as plots
+
+    rng = np.random.default_rng(6)
+    chain = np.cumsum(rng.standard_normal((5400, 12, 2)) * 0.01, axis=0) + rng.standard_normal((1, 12, 2))
+
+    def pixels():
+        buf = io.BytesIO()
+        trace_plot(chain, ["a", "b"], burn_in=1000).savefig(buf, format="png")
+        return np.asarray(Image.open(buf).convert("L"), float)
+
+    envelope = pixels()
+    monkeypatch.setattr(plots, "TRACE_BINS", 10**9)
+    every_step = pixels()
+    d = np.abs(envelope - every_step)
+    assert d.mean() < 2.0 and np.mean(d > 32) < 0.005, (d.mean(), np.mean(d > 32))

@@ -35,6 +35,9 @@ __all__ = ["corner_plot", "predictive_plot", "save_figure", "trace_plot"]
 LEVELS = (1 - np.exp(-0.5), 1 - np.exp(-2.0))
 #: A Laplace marginal whose sd is off the samples' by more than this factor is not drawn.
 LAPLACE_SCALE = 5.0
+#: Bins of steps per walker path in the trace plot above which a path is drawn by its envelope
+#: (:func:`_envelope`): more than the panel's width in pixels at the figure's 100 dpi.
+TRACE_BINS = 1000
 
 
 def _figure(width: float, height: float):
@@ -294,6 +297,22 @@ def corner_plot(
     return fig
 
 
+def _envelope(path: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(steps, values)``, each (2 bins, W): the lowest and the highest value of each of
+    ``bins`` runs of consecutive steps of the paths ``path`` (n_steps, W), at their steps and in
+    their order. Drawn as a line at one run per pixel column or less, it covers the pixels the whole
+    path covers (the same extremes in every column), from a fraction of its points.
+    """
+    n, w = path.shape
+    per = -(-n // bins)
+    padded = np.concatenate([path, np.repeat(path[-1:], per * bins - n, axis=0)]).reshape(bins, per, w)
+    base = (np.arange(bins) * per)[:, None]
+    lo, hi = np.argmin(padded, axis=1) + base, np.argmax(padded, axis=1) + base
+    # the padding repeats the last step, so an extreme found there is the last step's
+    steps = np.minimum(np.stack([np.minimum(lo, hi), np.maximum(lo, hi)], axis=1), n - 1).reshape(2 * bins, w)
+    return steps, np.take_along_axis(path, steps, axis=0)
+
+
 def trace_plot(
     chain: np.ndarray,
     names: Sequence[str],
@@ -303,15 +322,20 @@ def trace_plot(
     path: str | os.PathLike | None = None,
     force: bool = False,
 ):
-    """One panel per parameter with every walker's path (n_steps, n_walkers, ndim); burn-in shaded."""
+    """One panel per parameter with every walker's path (n_steps, n_walkers, ndim); burn-in shaded.
+    Paths of more than 2 :data:`TRACE_BINS` steps are drawn by their envelope (:func:`_envelope`)."""
     c = np.asarray(chain, dtype=float)
     nsteps, nwalkers, k = c.shape
     fig = _figure(8.0, max(1.3 * k, 2.5))
     axes = fig.subplots(k, 1, sharex=True, squeeze=False)[:, 0]
-    steps = np.arange(nsteps)
     show = np.linspace(0, nwalkers - 1, min(nwalkers, max_walkers)).astype(int)
     for i, ax in enumerate(axes):
-        ax.plot(steps, c[:, show, i], color="k", alpha=0.25, lw=0.5)
+        walkers = c[:, show, i]
+        if nsteps > 2 * TRACE_BINS and np.all(np.isfinite(walkers)):
+            steps, walkers = _envelope(walkers, TRACE_BINS)
+        else:
+            steps = np.arange(nsteps)
+        ax.plot(steps, walkers, color="k", alpha=0.25, lw=0.5)
         if burn_in > 0:
             ax.axvspan(0, burn_in, color="C1", alpha=0.15, lw=0)
         ax.set_ylabel(names[i], fontsize=8)
