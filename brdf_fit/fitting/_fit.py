@@ -470,11 +470,13 @@ def _with_ring_covariance(
         },
         "threshold": STRUCTURE_Z,
     }
-    ring, ring_theta = incidence_clusters(wi)
     # a table the model reproduces to rounding has no misfit to speak of, whatever its last digits do
     structured = st.structured and not exact_fit(f, y, keep)
+    if not (structured or requested == "rings"):
+        return replace(result, extra={**result.extra, "residual_structure": structure})
+    ring, ring_theta = incidence_clusters(wi)
     mc = None
-    if (structured or requested == "rings") and ring_theta.size >= MIN_RINGS:
+    if ring_theta.size >= MIN_RINGS:
         deltas = np.stack([refit(w * (ring != i)[:, None]) for i in range(ring_theta.size)]) - theta
         mc = misfit_covariance(jac[..., idx], r, keep, wi, st, deltas=deltas[:, idx])
     if mc is None:
@@ -484,8 +486,6 @@ def _with_ring_covariance(
                 "table has fewer: use covariance='robust'"
             )
         extra = {**result.extra, "residual_structure": structure}
-        if not structured:
-            return replace(result, extra=extra)
         # the misfit makes the scatter, but there are no incidence angles to refit without
         note = FitWarning(
             "residuals_structured",
