@@ -278,6 +278,24 @@ def test_fits_ring_covariance_is_the_jackknife_of_its_own_refits():
     assert auto.extra["residual_structure"]["T"] < clusters.STRUCTURE_Z
 
 
+def test_kept_null_normals_are_the_seeded_generators_draws_in_order(monkeypatch):
+    """Against a generator of the seed drawing the two arrays in turn: the same numbers on the
+    first call and on the next, which takes the kept first array (read-only); a shape above the
+    size limit is drawn each time and not kept."""
+    monkeypatch.setattr(clusters, "_normals", {})
+    rng = np.random.default_rng(clusters.NULL_SEED)
+    want = rng.standard_normal((4, 300)), rng.standard_normal((4, 5))
+    for _ in range(2):
+        z, z_s = clusters._null_normals(4, 300, 5)
+        np.testing.assert_array_equal(z, want[0])
+        np.testing.assert_array_equal(z_s, want[1])
+    assert not z.flags.writeable and list(clusters._normals) == [(4, 300)]
+    monkeypatch.setattr(clusters, "_NORMALS_MAX_VALUES", 100)
+    z, _ = clusters._null_normals(4, 30, 0)
+    np.testing.assert_array_equal(z, np.random.default_rng(clusters.NULL_SEED).standard_normal((4, 30)))
+    assert list(clusters._normals) == [(4, 300)]
+
+
 def test_null_draws_on_tested_rows_have_the_law_of_fitted_noise():
     """The structure test's null draws only the rows it tests, plus the k-vector the other rows
     add to ``Q^T e``: their covariance must be that of ``(I - Q Q^T) e`` on those rows,

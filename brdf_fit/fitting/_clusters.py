@@ -408,6 +408,35 @@ def structure_text(st: StructureTest) -> str:
     )
 
 
+#: Seed of the null replicates' normals: the test's null is the same for the same fit.
+NULL_SEED = 20261223
+#: Standard normals of the null replicates kept, by their shape, up to this many values each: a
+#: seeded draw is the same for every table of that size, and drawing it is most of the null's
+#: time (7 ms of the 640,000 normals a 100,000-sample table is tested on, a tenth of its fit).
+_NORMALS_KEPT, _NORMALS_MAX_VALUES = 2, 2**21
+_normals: dict[tuple[int, int], tuple[np.ndarray, dict]] = {}
+
+
+def _null_normals(draws: int, size: int, extra: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(Z (draws, size), Z_s (draws, extra))``: the standard normals of a generator seeded with
+    :data:`NULL_SEED`, ``Z`` first and ``Z_s`` next. ``Z`` is read-only: kept, with the generator's
+    state after it, for the next call of its shape (:data:`_NORMALS_MAX_VALUES`)."""
+    found = _normals.get((draws, size))
+    if found is None:
+        rng = np.random.default_rng(NULL_SEED)
+        z = rng.standard_normal((draws, size))
+        z.flags.writeable = False
+        found = (z, rng.bit_generator.state)
+        if z.size <= _NORMALS_MAX_VALUES:
+            if len(_normals) >= _NORMALS_KEPT:
+                _normals.pop(next(iter(_normals)))  # the oldest
+            _normals[(draws, size)] = found
+    z, state = found
+    rest = np.random.Generator(np.random.PCG64())
+    rest.bit_generator.state = state
+    return z, rest.standard_normal((draws, extra))
+
+
 def _fitted_noise(
     q: np.ndarray, d: np.ndarray, n: int, c: int, rows: np.ndarray | None, draws: int
 ) -> np.ndarray:
@@ -418,20 +447,22 @@ def _fitted_noise(
     Only the tested rows R are drawn: with S the rest, ``Q^T e = Q_R^T e_R + Q_S^T e_S``, and
     ``Q_S^T e_S`` is a k-vector of law ``N(0, Q_S^T diag(d_S^2) Q_S)``, independent of ``e_R``,
     drawn from k normals. The same law as drawing all N samples (a 100,000-sample table tested
-    on 20,000 draws a fifth of the normals), without the N x D draws."""
-    rng = np.random.default_rng(20261223)
+    on 20,000 draws a fifth of the normals), without the N x D draws. The normals are those of
+    :func:`_null_normals`."""
     k = q.shape[1]
     if rows is None:
-        e = rng.standard_normal((draws, n * c)) * d
+        z, _ = _null_normals(draws, n * c, 0)
+        e = z * d
         return (e - (e @ q) @ q.T).reshape(draws, n, c)
     idx = (rows[:, None] * c + np.arange(c)[None, :]).ravel()
     q_r, d_r = np.take(q, idx, axis=0), np.take(d, idx)
-    e = rng.standard_normal((draws, idx.size)) * d_r
+    z, z_s = _null_normals(draws, idx.size, k)
+    e = z * d_r
     # Q_S^T D_S^2 Q_S as the whole table's less the tested rows'
     cov_s = (q * (d * d)[:, None]).T @ q - (q_r * (d_r * d_r)[:, None]).T @ q_r
     vals, vecs = np.linalg.eigh(0.5 * (cov_s + cov_s.T))
     root = vecs * np.sqrt(np.maximum(vals, 0.0))  # a square root of a semi-definite k x k matrix
-    z = e @ q_r + rng.standard_normal((draws, k)) @ root.T
+    z = e @ q_r + z_s @ root.T
     return (e - z @ q_r.T).reshape(draws, rows.size, c)
 
 
