@@ -63,6 +63,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -186,13 +187,21 @@ def _kept(what: tuple, x: np.ndarray, compute: Callable[[], np.ndarray]) -> np.n
     # SHA-256 over the buffer itself: the CPU's SHA instructions hash the 4.8 MB of a 100,000-sample
     # table's points in 3 ms, against 5 ms for BLAKE2b of a copy
     key = (*what, x.shape, hashlib.sha256(memoryview(x).cast("B")).digest())
-    found = _neighbours.get(key)
+    return _remembered(_neighbours, _NEIGHBOURS_KEPT, key, compute)
+
+
+def _remembered(store: dict, kept: int, key: tuple, compute: Callable[[], Any]) -> Any:
+    """``store[key]``, or ``compute()`` stored there, its arrays made read-only; the oldest entry
+    leaves once ``store`` holds ``kept``."""
+    found = store.get(key)
     if found is None:
         found = compute()
-        found.flags.writeable = False
-        if len(_neighbours) >= _NEIGHBOURS_KEPT:
-            _neighbours.pop(next(iter(_neighbours)))  # the oldest
-        _neighbours[key] = found
+        for a in found if isinstance(found, tuple) else (found,):
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+        if len(store) >= kept:
+            store.pop(next(iter(store)))  # the oldest
+        store[key] = found
     return found
 
 
@@ -421,17 +430,16 @@ def _null_normals(draws: int, size: int, extra: int) -> tuple[np.ndarray, np.nda
     """``(Z (draws, size), Z_s (draws, extra))``: the standard normals of a generator seeded with
     :data:`NULL_SEED`, ``Z`` first and ``Z_s`` next. ``Z`` is read-only: kept, with the generator's
     state after it, for the next call of its shape (:data:`_NORMALS_MAX_VALUES`)."""
-    found = _normals.get((draws, size))
-    if found is None:
+
+    def draw():
         rng = np.random.default_rng(NULL_SEED)
-        z = rng.standard_normal((draws, size))
+        return rng.standard_normal((draws, size)), rng.bit_generator.state
+
+    if draws * size <= _NORMALS_MAX_VALUES:
+        z, state = _remembered(_normals, _NORMALS_KEPT, (draws, size), draw)
+    else:
+        z, state = draw()
         z.flags.writeable = False
-        found = (z, rng.bit_generator.state)
-        if z.size <= _NORMALS_MAX_VALUES:
-            if len(_normals) >= _NORMALS_KEPT:
-                _normals.pop(next(iter(_normals)))  # the oldest
-            _normals[(draws, size)] = found
-    z, state = found
     rest = np.random.Generator(np.random.PCG64())
     rest.bit_generator.state = state
     return z, rest.standard_normal((draws, extra))

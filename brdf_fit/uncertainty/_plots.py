@@ -323,7 +323,7 @@ def trace_plot(
     force: bool = False,
 ):
     """One panel per parameter with every walker's path (n_steps, n_walkers, ndim); burn-in shaded.
-    Paths of more than 2 :data:`TRACE_BINS` steps are drawn by their envelope (:func:`_envelope`)."""
+    Paths of more than twice :data:`TRACE_BINS` steps are drawn by their envelope (:func:`_envelope`)."""
     c = np.asarray(chain, dtype=float)
     nsteps, nwalkers, k = c.shape
     fig = _figure(8.0, max(1.3 * k, 2.5))
